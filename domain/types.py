@@ -1,0 +1,304 @@
+"""The small vocabulary of frozen data types that every stage passes along.
+
+Stages hand each other only these (and NumPy arrays), never a framework object: a Unified Planning
+problem, an open3d cloud or a Pinocchio model stays inside the stage that made it.
+
+Conventions: transforms are named by their frames, `T_a_b` maps coordinates in frame b to frame a
+(4x4 homogeneous, metres); angles in radians.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+def _frozen_array(a, shape: tuple[int | None, ...] | None = None, dtype=np.float64) -> np.ndarray:
+    arr = np.array(a, dtype=dtype, copy=True)
+    if shape is not None:
+        if arr.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, arr.shape)):
+            raise ValueError(f"expected an array of shape {shape}, got {arr.shape}")
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class Pose:
+    """A rigid transform T_parent_child: `matrix` (4, 4), rotation and translation [m]."""
+
+    matrix: np.ndarray
+
+    def __post_init__(self) -> None:
+        m = _frozen_array(self.matrix, (4, 4))
+        if not np.allclose(m[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
+            raise ValueError("the last row of a pose matrix must be [0, 0, 0, 1]")
+        object.__setattr__(self, "matrix", m)
+
+    @classmethod
+    def identity(cls) -> "Pose":
+        return cls(np.eye(4))
+
+    @classmethod
+    def from_rt(cls, rotation: np.ndarray, translation) -> "Pose":
+        m = np.eye(4)
+        m[:3, :3] = rotation
+        m[:3, 3] = translation
+        return cls(m)
+
+    @classmethod
+    def from_xyz_rpy(cls, xyz, rpy=(0.0, 0.0, 0.0)) -> "Pose":
+        """Fixed-axis roll-pitch-yaw, R = Rz(yaw) Ry(pitch) Rx(roll), as in URDF."""
+        r, p, y = rpy
+        cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+        rot = np.array(
+            [
+                [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                [-sp, cp * sr, cp * cr],
+            ]
+        )
+        return cls.from_rt(rot, xyz)
+
+    @property
+    def rotation(self) -> np.ndarray:
+        return self.matrix[:3, :3]
+
+    @property
+    def translation(self) -> np.ndarray:
+        return self.matrix[:3, 3]
+
+    def inverse(self) -> "Pose":
+        rt = self.rotation.T
+        return Pose.from_rt(rt, -rt @ self.translation)
+
+    def __matmul__(self, other: "Pose") -> "Pose":
+        return Pose(self.matrix @ other.matrix)
+
+    def apply(self, points: np.ndarray) -> np.ndarray:
+        """Map points (N, 3) from the child frame to the parent frame."""
+        return np.asarray(points) @ self.rotation.T + self.translation
+
+    def isclose(self, other: "Pose", atol: float = 1e-9) -> bool:
+        return bool(np.allclose(self.matrix, other.matrix, atol=atol))
+
+    def to_list(self) -> list[list[float]]:
+        return self.matrix.tolist()
+
+
+class ShapeKind(str, enum.Enum):
+    MESH = "mesh"
+    BOX = "box"
+    CYLINDER = "cylinder"
+    SPHERE = "sphere"
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """An object's shape in its own model frame [m].
+
+    box: `size` = (x, y, z) full extents, centred; cylinder: `size` = (radius, height), axis z,
+    centred; sphere: `size` = (radius,); mesh: `mesh` is a path to a mesh file in metres.
+    """
+
+    kind: ShapeKind
+    size: tuple[float, ...] = ()
+    mesh: Path | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "kind", ShapeKind(self.kind))
+        object.__setattr__(self, "size", tuple(float(s) for s in self.size))
+        need = {ShapeKind.BOX: 3, ShapeKind.CYLINDER: 2, ShapeKind.SPHERE: 1, ShapeKind.MESH: 0}
+        if len(self.size) != need[self.kind]:
+            raise ValueError(f"a {self.kind.value} needs {need[self.kind]} size values, got {len(self.size)}")
+        if any(s <= 0 for s in self.size):
+            raise ValueError(f"{self.kind.value} sizes must be positive, got {self.size}")
+        if (self.kind is ShapeKind.MESH) != (self.mesh is not None):
+            raise ValueError("a mesh geometry needs a mesh path, and only a mesh geometry has one")
+        if self.mesh is not None:
+            object.__setattr__(self, "mesh", Path(self.mesh))
+
+
+class ObjectRole(str, enum.Enum):
+    """The PDDL type an object is declared with."""
+
+    MOVABLE = "movable"
+    SURFACE = "surface"
+    CONTAINER = "container"
+
+
+@dataclass(frozen=True)
+class SceneObject:
+    """One object of a scene: its name (the PDDL object), role, shape and pose in the world."""
+
+    name: str
+    role: ObjectRole
+    geometry: Geometry
+    T_world_object: Pose
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A whole world: every object with its pose. The support surfaces are objects too."""
+
+    objects: tuple[SceneObject, ...]
+
+    def __post_init__(self) -> None:
+        names = [o.name for o in self.objects]
+        if len(set(names)) != len(names):
+            raise ValueError(f"duplicate object names in a scene: {sorted(names)}")
+
+    def get(self, name: str) -> SceneObject:
+        for o in self.objects:
+            if o.name == name:
+                return o
+        from domain.errors import UnknownObjectError, choices_message
+
+        raise UnknownObjectError(choices_message("object", name, [o.name for o in self.objects]))
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(o.name for o in self.objects)
+
+
+# --- perception -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class CameraIntrinsics:
+    """A pinhole camera [pixels]; image `width` x `height`."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+
+    def matrix(self) -> np.ndarray:
+        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
+
+    def scaled(self, factor: float) -> "CameraIntrinsics":
+        """The same camera at `factor` times the resolution (pixel centres kept consistent)."""
+        return CameraIntrinsics(
+            self.fx * factor,
+            self.fy * factor,
+            (self.cx + 0.5) * factor - 0.5,
+            (self.cy + 0.5) * factor - 0.5,
+            int(round(self.width * factor)),
+            int(round(self.height * factor)),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class ObjectEstimate:
+    """The estimated pose of one object, with its spread over the particle set."""
+
+    name: str
+    T_camera_object: Pose
+    T_world_object: Pose
+    spread_translation: float  # [m] standard deviation of the position over the particles
+    spread_rotation: float  # [rad] mean angular distance of the particles' rotations to the estimate
+
+
+@dataclass(frozen=True, eq=False)
+class SceneEstimate:
+    """What a perception plugin returns: every expected object's pose, and how it got there."""
+
+    objects: tuple[ObjectEstimate, ...]
+    T_world_camera: Pose
+    score: float  # the best particle's log-likelihood
+    trace: tuple[float, ...] = ()  # the best log-likelihood per iteration
+    estimator: str = ""
+
+    def get(self, name: str) -> ObjectEstimate:
+        for o in self.objects:
+            if o.name == name:
+                return o
+        from domain.errors import UnknownObjectError, choices_message
+
+        raise UnknownObjectError(choices_message("object", name, [o.name for o in self.objects]))
+
+
+# --- planning ---------------------------------------------------------------------------------
+
+
+class PlanStatus(str, enum.Enum):
+    SOLVED = "solved"
+    UNSOLVABLE = "unsolvable"
+    TIMEOUT = "timeout"
+    ERROR = "error"
+
+
+@dataclass(frozen=True)
+class Action:
+    """A ground action: `(name arg ...)`."""
+
+    name: str
+    args: tuple[str, ...]
+
+    def __str__(self) -> str:
+        return "(" + " ".join((self.name, *self.args)) + ")"
+
+
+@dataclass(frozen=True)
+class Plan:
+    actions: tuple[Action, ...]
+
+    def __len__(self) -> int:
+        return len(self.actions)
+
+    def to_text(self) -> str:
+        """The IPC / VAL plan-file format: one `(action arg ...)` a line."""
+        return "".join(f"{a}\n" for a in self.actions)
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """A planner's answer. `plan` is set only when `status` is SOLVED (and then it was validated)."""
+
+    status: PlanStatus
+    plan: Plan | None
+    engine: str
+    solve_time: float  # [s] wall time inside the engine
+    total_time: float  # [s] including parsing, grounding and validation
+    message: str = ""
+
+
+# --- grasping and motion ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class Grasp:
+    """A candidate grasp of `object`: the gripper (tool-centre) frame relative to the object."""
+
+    object: str
+    T_object_gripper: Pose
+    score: float
+    width: float  # [m] gripper opening needed
+    terms: tuple[float, ...] = ()  # the score's parts (the seed's S_dsupp, S_dobj, S_H)
+
+
+@dataclass(frozen=True, eq=False)
+class JointTrajectory:
+    """A timed joint path: `positions` (N, n) [m or rad] at `times` (N,) [s] for `joint_names`."""
+
+    joint_names: tuple[str, ...]
+    positions: np.ndarray
+    times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def __post_init__(self) -> None:
+        pos = _frozen_array(self.positions, (None, len(self.joint_names)))
+        object.__setattr__(self, "positions", pos)
+        times = _frozen_array(self.times, (None,))
+        if times.size and times.size != pos.shape[0]:
+            raise ValueError(f"{times.size} times for {pos.shape[0]} waypoints")
+        if times.size and np.any(np.diff(times) < 0):
+            raise ValueError("trajectory times must not decrease")
+        object.__setattr__(self, "times", times)
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1]) if self.times.size else 0.0
