@@ -1,0 +1,453 @@
+"""Recorded depth frames: the goalscene frame folder and BOP scenes, read and written.
+
+Frame folder (one recorded view), e.g. ``/work/shared/data/ycbv/000001``::
+
+    FRAME/
+      frame.json      required
+      depth.png       16-bit grayscale PNG, metres = value * depth_scale, 0 = no reading
+      (or depth.npy)  float32 (H, W) in metres, 0 or NaN = no reading
+
+``frame.json`` fields:
+
+- ``width``, ``height`` (int, pixels; must match the depth image), required;
+- ``intrinsics``: ``{fx, fy, cx, cy}`` (pixels), required;
+- ``depth_scale`` (float, metres per PNG unit), required when the depth is a PNG;
+- ``depth`` (str, optional): the depth file name relative to the folder (default: ``depth.png``,
+  else ``depth.npy``);
+- ``T_world_camera`` (4x4 list, optional): the camera pose in the robot base frame, where known;
+- ``objects`` (list, optional): ``{name, mesh, T_camera_object}`` for each object with ground truth;
+  ``mesh`` is relative to the frame folder (metres, model frame of the pose); ``T_camera_object``
+  (4x4) may be omitted for an object whose model is known but whose pose is not.
+
+BOP scenes (https://bop.felk.cvut.cz): ``scene_camera.json`` (``cam_K``, ``depth_scale`` in mm per
+unit), ``scene_gt.json`` (``cam_R_m2c``, ``cam_t_m2c`` [mm], ``obj_id``), ``depth/NNNNNN.png`` and
+``models/obj_NNNNNN.ply`` (mm) in the dataset folder above the scene (or given). BOP poses are
+converted to metres here; the models stay in millimetres on disk, so `Frame.model_scales` says by
+how much to scale each model into metres.
+
+Errors: a missing file raises `InputFileError`; a bad field `SceneFormatError` naming the field;
+a depth with no valid pixel `ObservationError`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+import tempfile
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from domain.errors import InputFileError, ObservationError, SceneFormatError
+from domain.types import CameraIntrinsics, Pose
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """One depth view: `depth` (H, W) float32 [m] (0 = no reading), the camera, what is known.
+
+    `ground_truth` maps object name to T_camera_object; `model_paths` maps object name to its mesh
+    file, `model_scales` to the factor that brings that mesh into metres (1 unless BOP).
+    """
+
+    depth: np.ndarray
+    intrinsics: CameraIntrinsics
+    T_world_camera: Pose | None = None
+    ground_truth: dict[str, Pose] = field(default_factory=dict)
+    model_paths: dict[str, Path] = field(default_factory=dict)
+    model_scales: dict[str, float] = field(default_factory=dict)
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        d = np.array(self.depth, dtype=np.float32, copy=True)
+        if d.ndim != 2 or d.shape != (self.intrinsics.height, self.intrinsics.width):
+            raise ObservationError(
+                f"depth of shape {d.shape} does not match the intrinsics "
+                f"({self.intrinsics.height}, {self.intrinsics.width})"
+            )
+        d[~np.isfinite(d) | (d < 0)] = 0.0
+        if not np.any(d > 0):
+            raise ObservationError(f"the depth image {self.source or ''} has no valid pixel".replace("  ", " "))
+        d.setflags(write=False)
+        object.__setattr__(self, "depth", d)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Every object this frame knows (ground truth or model)."""
+        return tuple(dict.fromkeys([*self.model_paths, *self.ground_truth]))
+
+    def mesh_scale(self, name: str) -> float:
+        return float(self.model_scales.get(name, 1.0))
+
+
+# --- small PNG codec: 16-bit grayscale, so frames read where Pillow is not installed ----------
+
+
+def _png_unfilter(raw: bytes, height: int, stride: int, bpp: int) -> np.ndarray:
+    data = np.frombuffer(raw, dtype=np.uint8)
+    out = np.zeros((height, stride), dtype=np.uint8)
+    prev = np.zeros(stride, dtype=np.int32)
+    pos = 0
+    for y in range(height):
+        ftype = data[pos]
+        line = data[pos + 1 : pos + 1 + stride].astype(np.int32)
+        pos += 1 + stride
+        if ftype == 0:
+            cur = line
+        elif ftype == 2:
+            cur = (line + prev) & 0xFF
+        elif ftype in (1, 3, 4):
+            cur = line.copy()
+            for x in range(stride):
+                a = cur[x - bpp] if x >= bpp else 0
+                b = prev[x]
+                if ftype == 1:
+                    pred = a
+                elif ftype == 3:
+                    pred = (a + b) >> 1
+                else:
+                    c = prev[x - bpp] if x >= bpp else 0
+                    p = a + b - c
+                    pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
+                    pred = a if (pa <= pb and pa <= pc) else (b if pb <= pc else c)
+                cur[x] = (cur[x] + pred) & 0xFF
+        else:
+            raise SceneFormatError(f"PNG filter type {ftype} is not valid")
+        out[y] = cur
+        prev = cur
+    return out
+
+
+def read_png16(path: Path) -> np.ndarray:
+    """A 16-bit (or 8-bit) grayscale PNG as (H, W) uint16."""
+    path = Path(path)
+    try:
+        blob = path.read_bytes()
+    except OSError as exc:
+        raise InputFileError(f"cannot read {path}: {exc.strerror or exc}") from None
+    try:
+        from PIL import Image  # fast path where Pillow is installed
+
+        with Image.open(path) as im:
+            arr = np.array(im)
+        if arr.ndim != 2:
+            raise SceneFormatError(f"{path}: depth PNG must be single-channel, got shape {arr.shape}")
+        return arr.astype(np.uint16)
+    except ImportError:
+        pass
+    except SceneFormatError:
+        raise
+    except Exception as exc:  # Pillow's own decode errors
+        raise SceneFormatError(f"{path}: not a readable PNG ({exc})") from None
+    if blob[:8] != b"\x89PNG\r\n\x1a\n":
+        raise SceneFormatError(f"{path}: not a PNG file")
+    pos, idat, hdr = 8, [], None
+    while pos < len(blob):
+        (n,) = struct.unpack(">I", blob[pos : pos + 4])
+        kind = blob[pos + 4 : pos + 8]
+        body = blob[pos + 8 : pos + 8 + n]
+        pos += 12 + n
+        if kind == b"IHDR":
+            hdr = struct.unpack(">IIBBBBB", body)
+        elif kind == b"IDAT":
+            idat.append(body)
+        elif kind == b"IEND":
+            break
+    if hdr is None:
+        raise SceneFormatError(f"{path}: PNG without a header")
+    w, h, bit_depth, color, _, _, interlace = hdr
+    if color != 0 or bit_depth not in (8, 16) or interlace:
+        raise SceneFormatError(f"{path}: depth PNG must be 8/16-bit grayscale, non-interlaced")
+    bpp = bit_depth // 8
+    rows = _png_unfilter(zlib.decompress(b"".join(idat)), h, w * bpp, bpp)
+    if bpp == 2:
+        return rows.reshape(h, w, 2).astype(np.uint16) @ np.array([256, 1], dtype=np.uint16)
+    return rows.astype(np.uint16)
+
+
+def write_png16(path: Path, image: np.ndarray) -> None:
+    """Write (H, W) uint16 as a 16-bit grayscale PNG (no filtering, zlib level 6)."""
+    img = np.asarray(image, dtype=">u2")
+    h, w = img.shape
+
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body) & 0xFFFFFFFF)
+
+    raw = b"".join(b"\x00" + img[y].tobytes() for y in range(h))
+    blob = (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 16, 0, 0, 0, 0))
+        + chunk(b"IDAT", zlib.compress(raw, 6))
+        + chunk(b"IEND", b"")
+    )
+    Path(path).write_bytes(blob)
+
+
+# --- field validation -------------------------------------------------------------------------
+
+
+def _field(obj: dict, key: str, where: str):
+    if not isinstance(obj, dict) or key not in obj:
+        raise SceneFormatError(f"{where}: missing field '{key}'")
+    return obj[key]
+
+
+def _number(obj: dict, key: str, where: str, positive: bool = True) -> float:
+    v = _field(obj, key, where)
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or (positive and v <= 0):
+        raise SceneFormatError(f"{where}: field '{key}' must be a {'positive ' if positive else ''}number, got {v!r}")
+    return float(v)
+
+
+def _pose(value, where: str, key: str) -> Pose:
+    try:
+        m = np.array(value, dtype=np.float64)
+        if m.shape != (4, 4) or not np.all(np.isfinite(m)):
+            raise ValueError(f"shape {m.shape}")
+        r = m[:3, :3]
+        if not np.allclose(r @ r.T, np.eye(3), atol=1e-4) or np.linalg.det(r) < 0:
+            raise ValueError("its rotation is not orthonormal")
+        return Pose(m)
+    except (TypeError, ValueError) as exc:
+        raise SceneFormatError(f"{where}: field '{key}' must be a 4x4 rigid transform ({exc})") from None
+
+
+def _load_json(path: Path):
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise InputFileError(f"cannot read {path}: {exc.strerror or exc}") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise SceneFormatError(f"{path}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
+
+
+# --- frame folder -----------------------------------------------------------------------------
+
+
+def read_frame(folder: str | os.PathLike) -> Frame:
+    """Read a frame folder (see the module docstring) into a `Frame`."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputFileError(f"frame folder {folder} does not exist")
+    meta_path = folder / "frame.json"
+    if not meta_path.is_file():
+        raise InputFileError(f"{meta_path} is missing")
+    meta = _load_json(meta_path)
+    where = str(meta_path)
+    if not isinstance(meta, dict):
+        raise SceneFormatError(f"{where}: the top level must be an object")
+    width = _field(meta, "width", where)
+    height = _field(meta, "height", where)
+    for key, v in (("width", width), ("height", height)):
+        if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
+            raise SceneFormatError(f"{where}: field '{key}' must be a positive integer, got {v!r}")
+    intr = _field(meta, "intrinsics", where)
+    iw = f"{where}: intrinsics"
+    intrinsics = CameraIntrinsics(
+        _number(intr, "fx", iw), _number(intr, "fy", iw), _number(intr, "cx", iw, False), _number(intr, "cy", iw, False),
+        width, height,
+    )
+
+    if "depth" in meta:
+        name = meta["depth"]
+        if not isinstance(name, str):
+            raise SceneFormatError(f"{where}: field 'depth' must be a file name")
+        depth_path = folder / name
+    else:
+        depth_path = folder / "depth.png"
+        if not depth_path.exists() and (folder / "depth.npy").exists():
+            depth_path = folder / "depth.npy"
+    if not depth_path.is_file():
+        raise InputFileError(f"depth image {depth_path} is missing")
+    if depth_path.suffix == ".npy":
+        try:
+            depth = np.load(depth_path, allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise SceneFormatError(f"{depth_path}: not a readable .npy array ({exc})") from None
+        depth = np.asarray(depth, dtype=np.float32)
+    else:
+        scale = _number(meta, "depth_scale", where)
+        depth = read_png16(depth_path).astype(np.float32) * np.float32(scale)
+    if depth.shape != (height, width):
+        raise SceneFormatError(f"{where}: width/height {width}x{height} do not match the depth image {depth.shape[::-1]}")
+
+    T_world_camera = None
+    if meta.get("T_world_camera") is not None:
+        T_world_camera = _pose(meta["T_world_camera"], where, "T_world_camera")
+
+    gt: dict[str, Pose] = {}
+    models: dict[str, Path] = {}
+    objects = meta.get("objects", [])
+    if not isinstance(objects, list):
+        raise SceneFormatError(f"{where}: field 'objects' must be a list")
+    for i, obj in enumerate(objects):
+        ow = f"{where}: objects[{i}]"
+        name = _field(obj, "name", ow)
+        if not isinstance(name, str) or not name:
+            raise SceneFormatError(f"{ow}: field 'name' must be a non-empty string")
+        if name in gt or name in models:
+            raise SceneFormatError(f"{ow}: duplicate object name {name!r}")
+        if obj.get("mesh") is not None:
+            if not isinstance(obj["mesh"], str):
+                raise SceneFormatError(f"{ow}: field 'mesh' must be a path")
+            models[name] = (folder / obj["mesh"]).resolve()
+        if obj.get("T_camera_object") is not None:
+            gt[name] = _pose(obj["T_camera_object"], ow, "T_camera_object")
+    return Frame(depth, intrinsics, T_world_camera, gt, models, {}, source=str(folder))
+
+
+def _atomic_write(path: Path, write) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix or ".tmp")
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_frame(frame: Frame, folder: str | os.PathLike, *, depth_scale: float | None = 0.0001) -> Path:
+    """Write `frame` as a frame folder; a 16-bit PNG at `depth_scale` [m/unit], or .npy if None.
+
+    Model paths are stored relative to the folder where possible. Returns the folder.
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    k = frame.intrinsics
+    meta: dict = {
+        "width": k.width,
+        "height": k.height,
+        "intrinsics": {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy},
+    }
+    if depth_scale is None:
+        meta["depth"] = "depth.npy"
+        _atomic_write(folder / "depth.npy", lambda p: np.save(p.open("wb"), frame.depth.astype(np.float32)))
+    else:
+        meta["depth"] = "depth.png"
+        meta["depth_scale"] = float(depth_scale)
+        units = np.round(frame.depth / depth_scale)
+        if units.max() > 65535:
+            raise ObservationError(f"depth up to {frame.depth.max():.2f} m overflows 16 bits at scale {depth_scale}")
+        _atomic_write(folder / "depth.png", lambda p: write_png16(p, units.astype(np.uint16)))
+    if frame.T_world_camera is not None:
+        meta["T_world_camera"] = frame.T_world_camera.to_list()
+    objects = []
+    for name in frame.names:
+        entry: dict = {"name": name}
+        if name in frame.model_paths:
+            p = Path(frame.model_paths[name]).resolve()
+            entry["mesh"] = os.path.relpath(p, folder.resolve())
+        if name in frame.ground_truth:
+            entry["T_camera_object"] = frame.ground_truth[name].to_list()
+        objects.append(entry)
+    meta["objects"] = objects
+    _atomic_write(folder / "frame.json", lambda p: p.write_text(json.dumps(meta, indent=2)))
+    return folder
+
+
+# --- BOP --------------------------------------------------------------------------------------
+
+
+def read_bop_frame(scene_dir: str | os.PathLike, image_id: int, *, models_dir: str | os.PathLike | None = None) -> Frame:
+    """Read image `image_id` of a BOP scene folder (``.../test/000048``) into a `Frame`.
+
+    Objects are named ``obj_NNNNNN``; if an object appears twice in the image, later instances get
+    ``_1``, ``_2`` suffixes. `models_dir` defaults to ``models`` two folders above the scene.
+    """
+    scene_dir = Path(scene_dir)
+    if not scene_dir.is_dir():
+        raise InputFileError(f"BOP scene folder {scene_dir} does not exist")
+    cams = _load_json(scene_dir / "scene_camera.json")
+    key = str(int(image_id))
+    cw = f"{scene_dir / 'scene_camera.json'}"
+    if not isinstance(cams, dict) or key not in cams:
+        raise SceneFormatError(f"{cw}: no entry for image {key}")
+    cam = cams[key]
+    K = np.array(_field(cam, "cam_K", f"{cw}[{key}]"), dtype=np.float64)
+    if K.size != 9:
+        raise SceneFormatError(f"{cw}[{key}]: field 'cam_K' must have 9 numbers")
+    K = K.reshape(3, 3)
+    scale_mm = _number(cam, "depth_scale", f"{cw}[{key}]")
+    depth_path = scene_dir / "depth" / f"{int(image_id):06d}.png"
+    if not depth_path.is_file():
+        raise InputFileError(f"depth image {depth_path} is missing")
+    depth = read_png16(depth_path).astype(np.float32) * np.float32(scale_mm / 1000.0)
+    h, w = depth.shape
+    intrinsics = CameraIntrinsics(float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]), w, h)
+
+    models_dir = Path(models_dir) if models_dir is not None else scene_dir.parent.parent / "models"
+    gt: dict[str, Pose] = {}
+    paths: dict[str, Path] = {}
+    scales: dict[str, float] = {}
+    gt_path = scene_dir / "scene_gt.json"
+    if gt_path.exists():
+        gts = _load_json(gt_path)
+        gw = str(gt_path)
+        entries = gts.get(key, []) if isinstance(gts, dict) else None
+        if not isinstance(entries, list):
+            raise SceneFormatError(f"{gw}[{key}]: must be a list of object poses")
+        for i, e in enumerate(entries):
+            ew = f"{gw}[{key}][{i}]"
+            obj_id = _field(e, "obj_id", ew)
+            R = np.array(_field(e, "cam_R_m2c", ew), dtype=np.float64)
+            t = np.array(_field(e, "cam_t_m2c", ew), dtype=np.float64)
+            if R.size != 9 or t.size != 3:
+                raise SceneFormatError(f"{ew}: 'cam_R_m2c' needs 9 numbers and 'cam_t_m2c' 3")
+            m = np.eye(4)
+            m[:3, :3] = R.reshape(3, 3)
+            m[:3, 3] = t.reshape(3) / 1000.0
+            base = f"obj_{int(obj_id):06d}"
+            name, n = base, 1
+            while name in gt:
+                name, n = f"{base}_{n}", n + 1
+            gt[name] = _pose(m, ew, "cam_R_m2c")
+            paths[name] = models_dir / f"{base}.ply"
+            scales[name] = 0.001
+    return Frame(depth, intrinsics, None, gt, paths, scales, source=f"{scene_dir}#{key}")
+
+
+def load_frame(spec: str | os.PathLike) -> Frame:
+    """A frame from a path: a frame folder, or ``BOP_SCENE_DIR:IMAGE_ID`` / a BOP scene (first image)."""
+    s = str(spec)
+    p = Path(s)
+    if p.is_dir() and (p / "frame.json").exists():
+        return read_frame(p)
+    head, _, tail = s.rpartition(":")
+    if head and tail.isdigit() and Path(head).is_dir():
+        return read_bop_frame(head, int(tail))
+    if p.is_dir() and (p / "scene_camera.json").exists():
+        cams = _load_json(p / "scene_camera.json")
+        first = min(int(k) for k in cams) if isinstance(cams, dict) and cams else 0
+        return read_bop_frame(p, first)
+    return read_frame(p)
+
+
+def load_meshes(frame: Frame, names) -> dict:
+    """trimesh meshes [m] for `names` from the frame's model paths (UnknownObjectError if absent)."""
+    import trimesh
+
+    from domain.errors import UnknownObjectError, choices_message
+
+    out = {}
+    for n in names:
+        if n not in frame.model_paths:
+            raise UnknownObjectError(choices_message("object", n, list(frame.model_paths)))
+        path = frame.model_paths[n]
+        if not Path(path).is_file():
+            raise InputFileError(f"mesh {path} of object {n!r} is missing")
+        try:
+            mesh = trimesh.load(path, force="mesh", process=False)
+        except Exception as exc:
+            raise SceneFormatError(f"{path}: not a readable mesh ({exc})") from None
+        s = frame.mesh_scale(n)
+        if s != 1.0:
+            mesh.apply_scale(s)
+        out[n] = mesh
+    return out
