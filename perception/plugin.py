@@ -1,0 +1,109 @@
+"""The perception plugin interface, its registry, and the ground-truth plugin.
+
+A plugin takes a recorded `Frame` and the names of the objects expected in it and returns a
+`domain.types.SceneEstimate`. Plugins are discovered through the entry-point group
+``goalscene.perception`` (see pyproject.toml), so another estimator can replace the particle
+filter without touching this package.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+from importlib.metadata import entry_points
+
+import numpy as np
+
+from domain.errors import ObservationError, PerceptionError, UnknownChoiceError, UnknownObjectError, choices_message
+from domain.types import ObjectEstimate, Pose, SceneEstimate
+from perception.frames import Frame
+
+ENTRY_POINT_GROUP = "goalscene.perception"
+DEFAULT_ESTIMATOR = "particle-filter"
+
+# progress(iteration, total, best_score): called by iterative estimators
+Progress = Callable[[int, int, float], None]
+
+
+class PoseEstimator(ABC):
+    """Estimate every expected object's pose in a frame. Subclasses implement `_estimate`.
+
+    `estimate` validates the request (each name known to the frame; an observation to work on)
+    and fills in the world frame; `needs_models` / `needs_ground_truth` say what a plugin reads.
+    """
+
+    name: str = ""
+    needs_models: bool = True
+    needs_ground_truth: bool = False
+
+    def estimate(
+        self,
+        frame: Frame,
+        object_names: Sequence[str],
+        rng: np.random.Generator,
+        *,
+        progress: Progress | None = None,
+    ) -> SceneEstimate:
+        names = tuple(object_names)
+        if not names:
+            raise PerceptionError("no objects to estimate: pass at least one name")
+        if len(set(names)) != len(names):
+            raise PerceptionError(f"object names repeat: {', '.join(names)}")
+        known = frame.model_paths if self.needs_models else frame.ground_truth
+        for n in names:
+            if n not in known:
+                raise UnknownObjectError(choices_message("object", n, list(frame.names)))
+        if not np.any(frame.depth > 0):
+            raise ObservationError("the depth image has no valid pixel")
+        return self._estimate(frame, names, rng, progress)
+
+    @abstractmethod
+    def _estimate(self, frame: Frame, names: tuple[str, ...], rng: np.random.Generator, progress: Progress | None) -> SceneEstimate:
+        """The estimate for validated `names`."""
+
+
+def world_camera(frame: Frame, rng: np.random.Generator) -> Pose:
+    """T_world_camera: the frame's where known, else a world on the support plane (z up)."""
+    if frame.T_world_camera is not None:
+        return frame.T_world_camera
+    from perception.support import fit_support_plane
+
+    return fit_support_plane(frame.depth, frame.intrinsics, rng).T_camera_support.inverse()
+
+
+class GroundTruthEstimator(PoseEstimator):
+    """Returns the frame's ground truth: for simulation and for testing what follows perception."""
+
+    name = "ground-truth"
+    needs_models = False
+    needs_ground_truth = True
+
+    def __init__(self, **options) -> None:
+        self.options = options  # accepts and ignores the filter's options (particles, device, ...)
+
+    def _estimate(self, frame, names, rng, progress):
+        T_wc = world_camera(frame, rng)
+        objs = tuple(
+            ObjectEstimate(n, frame.ground_truth[n], T_wc @ frame.ground_truth[n], 0.0, 0.0) for n in names
+        )
+        if progress is not None:
+            progress(1, 1, 0.0)
+        return SceneEstimate(objs, T_wc, 0.0, (0.0,), self.name)
+
+
+def available_estimators() -> dict[str, object]:
+    """name -> entry point of every installed perception plugin."""
+    return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def load_estimator(name: str = DEFAULT_ESTIMATOR, **options) -> PoseEstimator:
+    """Instantiate the plugin `name` with `options` (UnknownChoiceError listing the installed ones)."""
+    eps = available_estimators()
+    if name not in eps:
+        raise UnknownChoiceError(choices_message("estimator", name, list(eps)))
+    cls = eps[name].load()
+    if not (isinstance(cls, type) and issubclass(cls, PoseEstimator)):
+        raise UnknownChoiceError(f"estimator {name!r} ({eps[name].value}) is not a PoseEstimator")
+    est = cls(**options)
+    est.name = est.name or name
+    return est

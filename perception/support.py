@@ -1,0 +1,116 @@
+"""The support (table) plane found in the depth, and a world frame put on it.
+
+Where the camera pose in the robot base is unknown, the world is the table: origin under the view,
+z along the plane normal towards the camera, so objects rest at z >= 0. RANSAC by open3d's
+`segment_plane` where open3d is installed (seeded from the passed generator), else the same
+three-point RANSAC in NumPy; either way refined by least squares on the inliers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from domain.errors import ObservationError
+from domain.types import CameraIntrinsics, Pose
+
+
+@dataclass(frozen=True, eq=False)
+class SupportPlane:
+    """Plane n . p + d = 0 in the camera frame: unit `normal` (3,) towards the camera (d > 0)."""
+
+    normal: np.ndarray
+    offset: float
+    inlier_fraction: float
+    T_camera_support: Pose  # support frame: z = normal, origin on the plane below the view centre
+
+    def height(self, points_camera: np.ndarray) -> np.ndarray:
+        """Signed distance [m] of camera-frame points (..., 3) above the plane."""
+        return np.asarray(points_camera) @ self.normal + self.offset
+
+
+def depth_points(depth: np.ndarray, intrinsics: CameraIntrinsics, stride: int = 1) -> np.ndarray:
+    """Camera-frame points (N, 3) [m] of the valid pixels, every `stride`-th row and column."""
+    d = np.asarray(depth, dtype=np.float64)[::stride, ::stride]
+    v, u = np.nonzero(np.isfinite(d) & (d > 0))
+    z = d[v, u]
+    x = (u * stride - intrinsics.cx) / intrinsics.fx * z
+    y = (v * stride - intrinsics.cy) / intrinsics.fy * z
+    return np.stack([x, y, z], axis=1)
+
+
+def _ransac_numpy(points: np.ndarray, threshold: float, iterations: int, rng: np.random.Generator):
+    best, best_count = None, -1
+    n = len(points)
+    for _ in range(iterations):
+        a, b, c = points[rng.choice(n, 3, replace=False)]
+        nrm = np.cross(b - a, c - a)
+        s = np.linalg.norm(nrm)
+        if s < 1e-12:
+            continue
+        nrm /= s
+        count = int(np.count_nonzero(np.abs((points - a) @ nrm) < threshold))
+        if count > best_count:
+            best, best_count = (nrm, -float(nrm @ a)), count
+    return best
+
+
+def fit_support_plane(
+    depth: np.ndarray,
+    intrinsics: CameraIntrinsics,
+    rng: np.random.Generator,
+    *,
+    threshold: float = 0.006,
+    iterations: int = 400,
+    max_points: int = 20000,
+) -> SupportPlane:
+    """The dominant plane of the depth image (`threshold` [m] inlier distance), as a `SupportPlane`."""
+    pts = depth_points(depth, intrinsics)
+    if len(pts) < 3:
+        raise ObservationError("too few valid depth pixels to find the support plane")
+    if len(pts) > max_points:
+        pts = pts[rng.choice(len(pts), max_points, replace=False)]
+    try:
+        import open3d as o3d
+
+        o3d.utility.random.seed(int(rng.integers(0, 2**31 - 1)))
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+        model, _ = cloud.segment_plane(threshold, 3, iterations)
+        nrm, d = np.asarray(model[:3], dtype=np.float64), float(model[3])
+        s = np.linalg.norm(nrm)
+        nrm, d = nrm / s, d / s
+    except ImportError:
+        found = _ransac_numpy(pts, threshold, iterations, rng)
+        if found is None:
+            raise ObservationError("no support plane found in the depth image") from None
+        nrm, d = found
+    inliers = np.abs(pts @ nrm + d) < threshold
+    if inliers.sum() >= 3:  # least-squares refinement on the inliers
+        q = pts[inliers]
+        c = q.mean(axis=0)
+        _, _, vt = np.linalg.svd(q - c, full_matrices=False)
+        n2 = vt[2] if vt[2] @ nrm > 0 else -vt[2]
+        nrm, d = n2, -float(n2 @ c)
+        inliers = np.abs(pts @ nrm + d) < threshold
+    if d < 0:  # make the camera (origin) lie on the positive side
+        nrm, d = -nrm, -d
+    frac = float(inliers.mean())
+    if frac < 0.05:
+        raise ObservationError(f"no support plane: the best plane holds only {frac:.1%} of the depth points")
+    return SupportPlane(nrm, d, frac, support_frame(nrm, d))
+
+
+def support_frame(normal: np.ndarray, offset: float) -> Pose:
+    """T_camera_support: z = `normal`, origin where the optical axis meets the plane (or the foot of
+    the camera's perpendicular if the axis is nearly parallel), x along the camera's x projected."""
+    n = np.asarray(normal, dtype=np.float64)
+    axis = np.array([0.0, 0.0, 1.0])
+    denom = n @ axis
+    origin = -offset * n if abs(denom) < 0.2 else axis * (-offset / denom)
+    x = np.array([1.0, 0.0, 0.0]) - n * n[0]
+    if np.linalg.norm(x) < 1e-6:
+        x = np.array([0.0, 1.0, 0.0]) - n * n[1]
+    x /= np.linalg.norm(x)
+    y = np.cross(n, x)
+    return Pose.from_rt(np.stack([x, y, n], axis=1), origin)
