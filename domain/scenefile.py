@@ -1,0 +1,409 @@
+"""Goal scenes: a PDDL problem plus the one sidecar (`<name>.scene.toml`) with what PDDL cannot say.
+
+The problem file's `:goal` is the desired scene; the sidecar gives every object's geometry, the
+numeric pose of every pose symbol and the initial world for the simulator (format:
+problems/README.md). `load_goal_scene` reads both, cross-checks them and returns a `GoalScene`.
+The PDDL is read with a small s-expression reader here (objects, :init, :goal), so loading a scene
+does not need Unified Planning; the planner parses the same files with UP.
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+
+import numpy as np
+
+from domain import TABLETOP_DOMAIN
+from domain.errors import (
+    InputFileError,
+    PDDLSyntaxError,
+    SceneFormatError,
+    UnknownObjectError,
+    choices_message,
+)
+from domain.types import Geometry, ObjectRole, Pose, Scene, SceneObject
+
+SIDECAR_SUFFIX = ".scene.toml"
+POSE_TOLERANCE = 1e-3  # [m] or [rad]: how closely an initial pose must match its pose symbol
+
+# --- a minimal PDDL s-expression reader ----------------------------------------------------------
+
+SExpr = str | list  # a token, or a list of s-expressions
+
+
+def read_text(path: Path) -> str:
+    """The text of `path`, or InputFileError saying why it cannot be read."""
+    try:
+        return Path(path).read_text()
+    except FileNotFoundError:
+        raise InputFileError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputFileError(f"{path}: cannot read: {exc}") from None
+
+
+def parse_sexpr(text: str, source: str = "<text>") -> list:
+    """Parse PDDL text (`;` comments) into nested lists of lower-case tokens.
+
+    Returns the list of top-level expressions; unbalanced parentheses raise PDDLSyntaxError naming
+    `source` and the line.
+    """
+    stack: list[list] = [[]]
+    lines: list[int] = []
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        for token in re.findall(r"\(|\)|[^\s()]+", line.split(";", 1)[0]):
+            if token == "(":
+                stack.append([])
+                lines.append(lineno)
+            elif token == ")":
+                if len(stack) == 1:
+                    raise PDDLSyntaxError(f"{source}: line {lineno}: unexpected ')'")
+                done = stack.pop()
+                lines.pop()
+                stack[-1].append(done)
+            else:
+                stack[-1].append(token.lower())
+    if len(stack) > 1:
+        raise PDDLSyntaxError(f"{source}: line {lines[-1]}: '(' is never closed")
+    return stack[0]
+
+
+@dataclass(frozen=True)
+class Fact:
+    """A ground atom `(predicate arg ...)`."""
+
+    predicate: str
+    args: tuple[str, ...]
+
+    def __str__(self) -> str:
+        return "(" + " ".join((self.predicate, *self.args)) + ")"
+
+
+@dataclass(frozen=True)
+class ProblemText:
+    """What the s-expression reader takes from a problem file: typed objects, :init, :goal."""
+
+    name: str
+    objects: Mapping[str, str]  # object -> declared type
+    init: tuple[Fact, ...]
+    goal: SExpr
+
+
+def _typed_list(tokens: list, source: str) -> dict[str, str]:
+    out: dict[str, str] = {}
+    pending: list[str] = []
+    it = iter(tokens)
+    for tok in it:
+        if not isinstance(tok, str):
+            raise PDDLSyntaxError(f"{source}: a list inside :objects")
+        if tok == "-":
+            typ = next(it, None)
+            if not isinstance(typ, str):
+                raise PDDLSyntaxError(f"{source}: '-' without a type in :objects")
+            out.update((p, typ) for p in pending)
+            pending = []
+        else:
+            pending.append(tok)
+    out.update((p, "object") for p in pending)
+    return out
+
+
+def _fact(expr: SExpr, source: str) -> Fact:
+    if not isinstance(expr, list) or not expr or not all(isinstance(t, str) for t in expr):
+        raise PDDLSyntaxError(f"{source}: expected an atom (predicate arg ...), got {_show(expr)}")
+    return Fact(expr[0], tuple(expr[1:]))
+
+
+def _show(expr: SExpr) -> str:
+    return expr if isinstance(expr, str) else "(" + " ".join(_show(e) for e in expr) + ")"
+
+
+def read_problem_text(path: Path) -> ProblemText:
+    """Objects, initial facts and goal of the PDDL problem at `path` (syntax checked minimally)."""
+    source = str(path)
+    top = parse_sexpr(read_text(path), source)
+    if len(top) != 1 or not isinstance(top[0], list) or top[0][:1] != ["define"]:
+        raise PDDLSyntaxError(f"{source}: expected one (define (problem ...) ...)")
+    name, objects, init, goal = "", {}, (), None
+    for part in top[0][1:]:
+        if not isinstance(part, list) or not part:
+            raise PDDLSyntaxError(f"{source}: unexpected {_show(part)} in define")
+        head = part[0]
+        if head == "problem" and len(part) == 2:
+            name = part[1]
+        elif head == ":objects":
+            objects = _typed_list(part[1:], source)
+        elif head == ":init":
+            init = tuple(_fact(e, source) for e in part[1:])
+        elif head == ":goal" and len(part) == 2:
+            goal = part[1]
+    if goal is None:
+        raise PDDLSyntaxError(f"{source}: no :goal")
+    return ProblemText(name, MappingProxyType(objects), init, goal)
+
+
+_CONNECTIVES = {"and", "or", "not", "imply"}
+
+
+def goal_object_names(goal: SExpr) -> list[str]:
+    """Every object name an (untyped-quantifier-free) goal formula mentions, in order."""
+    if isinstance(goal, str) or not goal:
+        return []
+    head = goal[0]
+    if head in _CONNECTIVES:
+        return [n for sub in goal[1:] for n in goal_object_names(sub)]
+    if head in ("forall", "exists"):
+        return goal_object_names(goal[2]) if len(goal) == 3 else []
+    return [t for t in goal[1:] if isinstance(t, str) and not t.startswith("?")]
+
+
+def check_goal_objects(problem: ProblemText, source: str) -> None:
+    """UnknownObjectError if the goal names an object the problem does not declare."""
+    for name in goal_object_names(problem.goal):
+        if name not in problem.objects:
+            raise UnknownObjectError(
+                f"{source}: goal: " + choices_message("object", name, list(problem.objects))
+            )
+
+
+def goal_facts(goal: SExpr, source: str) -> tuple[Fact, ...]:
+    """The atoms of a goal scene: a single atom or a conjunction of atoms."""
+    if isinstance(goal, list) and goal[:1] == ["and"]:
+        return tuple(_fact(e, source) for e in goal[1:])
+    return (_fact(goal, source),)
+
+
+# --- the sidecar -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class GoalScene:
+    """A goal scene: the PDDL files, the initial world and the numbers behind the symbols.
+
+    `initial` holds every movable, surface and container at its initial pose T_world_object;
+    `poses` maps each pose symbol to its slot frame T_world_slot on the support's top face (an
+    object in the slot has its lowest point at the slot origin: `T_world_at`); `geometries` maps each geometry symbol to its shape; `init` and `goal` are the
+    problem's facts.
+    """
+
+    name: str
+    problem: Path
+    domain: Path
+    sidecar: Path
+    initial: Scene
+    poses: Mapping[str, Pose]
+    geometries: Mapping[str, Geometry]
+    init: tuple[Fact, ...]
+    goal: tuple[Fact, ...]
+
+
+    def T_world_at(self, obj: str, pose_symbol: str) -> Pose:
+        """T_world_object of `obj` resting in slot `pose_symbol` (its lowest point on the slot)."""
+        lift = Pose.from_xyz_rpy([0.0, 0.0, bottom_offset(self.initial.get(obj).geometry)])
+        return self.poses[pose_symbol] @ lift
+
+
+def bottom_offset(geometry: Geometry) -> float:
+    """How far [m] the lowest point of `geometry` lies below its model origin, along model z."""
+    if geometry.kind.value == "box":
+        return geometry.size[2] / 2
+    if geometry.kind.value == "cylinder":
+        return geometry.size[1] / 2
+    if geometry.kind.value == "sphere":
+        return geometry.size[0]
+    import trimesh  # only mesh geometries need it
+
+    return float(-trimesh.load(geometry.mesh, force="mesh").bounds[0, 2])
+
+
+def sidecar_path(problem: Path) -> Path:
+    """`<dir>/<name>.pddl` -> `<dir>/<name>.scene.toml`."""
+    problem = Path(problem)
+    return problem.with_name(problem.stem + SIDECAR_SUFFIX)
+
+
+def _table(data: Mapping, key: str, where: str) -> dict:
+    value = data.get(key, {})
+    if not isinstance(value, dict):
+        raise SceneFormatError(f"{where}: field '{key}' must be a table")
+    return value
+
+
+def _check_keys(entry: Mapping, allowed: set[str], where: str) -> None:
+    for key in entry:
+        if key not in allowed:
+            raise SceneFormatError(f"{where}: field '{key}' is unknown; valid: {', '.join(sorted(allowed))}")
+
+
+def _floats(value, n: int, where: str) -> tuple[float, ...]:
+    if (
+        not isinstance(value, list)
+        or len(value) != n
+        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+        or not np.all(np.isfinite(value))
+    ):
+        raise SceneFormatError(f"{where}: expected a list of {n} finite numbers, got {value!r}")
+    return tuple(float(v) for v in value)
+
+
+def _pose(entry: Mapping, where: str) -> Pose:
+    if "xyz" not in entry:
+        raise SceneFormatError(f"{where}: field 'xyz' is missing")
+    xyz = _floats(entry["xyz"], 3, f"{where}.xyz")
+    rpy = _floats(entry.get("rpy", [0.0, 0.0, 0.0]), 3, f"{where}.rpy")
+    return Pose.from_xyz_rpy(xyz, rpy)
+
+
+_SHAPES = {"box": 3, "cylinder": 2, "sphere": 1}
+
+
+def _geometry(entry: Mapping, base: Path, where: str) -> Geometry:
+    _check_keys(entry, {"mesh", *_SHAPES}, where)
+    if len(entry) != 1:
+        raise SceneFormatError(f"{where}: give exactly one of mesh, {', '.join(_SHAPES)}")
+    ((kind, value),) = entry.items()
+    if kind == "mesh":
+        if not isinstance(value, str):
+            raise SceneFormatError(f"{where}.mesh: expected a path string, got {value!r}")
+        mesh = (base / value).resolve()
+        if not mesh.is_file():
+            raise SceneFormatError(f"{where}.mesh: no such mesh file {mesh}")
+        return Geometry("mesh", (), mesh)
+    size = _floats(value, _SHAPES[kind], f"{where}.{kind}")
+    if min(size) <= 0:
+        raise SceneFormatError(f"{where}.{kind}: sizes must be positive, got {list(size)}")
+    return Geometry(kind, size)
+
+
+def _facts_by(init: tuple[Fact, ...], predicate: str) -> list[tuple[str, ...]]:
+    return [f.args for f in init if f.predicate == predicate]
+
+
+def load_goal_scene(problem: str | Path) -> GoalScene:
+    """Read the goal scene `problem` (a .pddl path) and its sidecar; cross-check them.
+
+    Raises InputFileError (a file missing), PDDLSyntaxError, SceneFormatError (naming the bad
+    field) and UnknownObjectError (a name in one file that the other does not define).
+    """
+    problem = Path(problem)
+    sidecar = sidecar_path(problem)
+    text = read_problem_text(problem)
+    check_goal_objects(text, str(problem))
+    try:
+        data = tomllib.loads(read_text(sidecar))
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneFormatError(f"{sidecar}: not valid TOML: {exc}") from None
+    where = str(sidecar)
+    _check_keys(data, {"domain", "geometry", "object", "pose"}, where)
+    base = sidecar.parent
+
+    domain = data.get("domain")
+    if domain is None:
+        domain_path = TABLETOP_DOMAIN
+    elif isinstance(domain, str):
+        domain_path = (base / domain).resolve()
+    else:
+        raise SceneFormatError(f"{where}: field 'domain' must be a path string")
+    if not domain_path.is_file():
+        raise SceneFormatError(f"{where}: field 'domain': no such file {domain_path}")
+
+    geometries = {
+        name: _geometry(entry if isinstance(entry, dict) else {}, base, f"{where}: geometry.{name}")
+        for name, entry in _table(data, "geometry", where).items()
+    }
+    poses = {}
+    for name, entry in _table(data, "pose", where).items():
+        if not isinstance(entry, dict):
+            raise SceneFormatError(f"{where}: pose.{name} must be a table")
+        _check_keys(entry, {"xyz", "rpy"}, f"{where}: pose.{name}")
+        poses[name] = _pose(entry, f"{where}: pose.{name}")
+
+    objects = _table(data, "object", where)
+    typed = text.objects
+    roles = {r.value: r for r in ObjectRole}
+    geom_of = dict(_facts_by(text.init, "geom"))
+    scene_objects = []
+    for name, typ in typed.items():
+        if typ == "pose-symbol":
+            if name not in poses:
+                raise SceneFormatError(f"{where}: pose symbol '{name}' has no field pose.{name}")
+        elif typ == "geometry-symbol":
+            if name not in geometries:
+                raise SceneFormatError(f"{where}: geometry symbol '{name}' has no field geometry.{name}")
+        elif typ in roles:
+            if name not in objects:
+                raise SceneFormatError(f"{where}: object '{name}' has no field object.{name}")
+    for section, table, kind in (("object", objects, roles), ("pose", poses, {"pose-symbol"}),
+                                 ("geometry", geometries, {"geometry-symbol"})):
+        for name in table:
+            if typed.get(name) not in kind:
+                valid = [n for n, t in typed.items() if t in kind]
+                raise UnknownObjectError(f"{where}: {section}.{name}: " + choices_message(section, name, valid))
+
+    for name, entry in objects.items():
+        at = f"{where}: object.{name}"
+        if not isinstance(entry, dict):
+            raise SceneFormatError(f"{at} must be a table")
+        _check_keys(entry, {"geometry", "xyz", "rpy"}, at)
+        symbol = entry.get("geometry")
+        if not isinstance(symbol, str):
+            raise SceneFormatError(f"{at}: field 'geometry' must name a geometry symbol")
+        if symbol not in geometries:
+            raise UnknownObjectError(f"{at}.geometry: " + choices_message("geometry", symbol, list(geometries)))
+        if geom_of.get(name) != symbol:
+            raise SceneFormatError(
+                f"{at}.geometry: '{symbol}' but the problem's :init says (geom {name} {geom_of.get(name)})"
+            )
+        scene_objects.append(SceneObject(name, roles[typed[name]], geometries[symbol], _pose(entry, at)))
+    initial = Scene(tuple(scene_objects))
+    _check_initial_world(text, initial, poses, where)
+
+    return GoalScene(
+        name=text.name or problem.stem,
+        problem=problem.resolve(),
+        domain=domain_path,
+        sidecar=sidecar.resolve(),
+        initial=initial,
+        poses=MappingProxyType(poses),
+        geometries=MappingProxyType(geometries),
+        init=text.init,
+        goal=goal_facts(text.goal, str(problem)),
+    )
+
+
+def _check_initial_world(text: ProblemText, initial: Scene, poses: Mapping[str, Pose], where: str) -> None:
+    """The sidecar's initial poses agree with :init: slot poses match, stacks go upwards."""
+    for obj, q in _facts_by(text.init, "pose"):
+        if obj in initial.names and q in poses:
+            T = initial.get(obj).T_world_object
+            lift = Pose.from_xyz_rpy([0.0, 0.0, bottom_offset(initial.get(obj).geometry)])
+            if not T.isclose(poses[q] @ lift, atol=POSE_TOLERANCE):
+                raise SceneFormatError(
+                    f"{where}: object.{obj}: initial pose is not resting at pose.{q}, "
+                    f"but :init says (pose {obj} {q})"
+                )
+    for obj, support in _facts_by(text.init, "on"):
+        if text.objects.get(support) == "movable" and obj in initial.names and support in initial.names:
+            z_obj = initial.get(obj).T_world_object.translation[2]
+            z_sup = initial.get(support).T_world_object.translation[2]
+            if not z_obj > z_sup:
+                raise SceneFormatError(
+                    f"{where}: object.{obj}: :init says (on {obj} {support}) but it is not above {support}"
+                )
+    for name, typ in text.objects.items():
+        if typ != "movable":
+            continue
+        held = [
+            f for f in text.init
+            if (f.predicate in ("on", "in") and f.args[:1] == (name,))
+            or (f.predicate == "has" and f.args[1:2] == (name,))
+        ]
+        if len(held) != 1:
+            raise SceneFormatError(
+                f"{text.name}: :init must put movable '{name}' in exactly one place (on, in or has), "
+                f"found {len(held)}"
+            )
