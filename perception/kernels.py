@@ -1,0 +1,338 @@
+"""Warp kernels of the batched scene renderer and likelihood: `@wp.kernel`/`@wp.func` only.
+
+The host classes beside this module (`renderer.SceneRenderer`, `likelihood.SceneLikelihood`) own
+the device, the buffers and the launches; no kernel allocates. The same kernels run on "cpu" and
+"cuda:N".
+
+Conventions: P particles (whole-scene hypotheses) of K objects each; pixel (u, v) has its centre
+at integer coordinates and its ray direction ((u - cx)/fx, (v - cy)/fy, 1), so a hit's ray
+parameter t is its depth z [m]. A render is (z, nx, ny, nz) per pixel, z = 0 where nothing is hit,
+the unit normal in the camera frame and turned to face the camera. Pixel boxes are vec4i
+(u0, v0, u1, v1), end-exclusive; an empty box has u0 >= u1.
+"""
+
+import warp as wp
+
+NO_HIT = wp.constant(1.0e10)  # ray parameter meaning "nothing hit yet"
+
+MODE_SEED = wp.constant(0)
+MODE_ROBUST = wp.constant(1)
+
+
+@wp.func
+def pixel_dir(u: int, v: int, fx: float, fy: float, cx: float, cy: float) -> wp.vec3:
+    return wp.vec3((float(u) - cx) / fx, (float(v) - cy) / fy, 1.0)
+
+
+@wp.func
+def ratio_lo(c: float, r: float, z0: float, z1: float) -> float:
+    # smallest (x / z) over x in [c - r, c + r], z in [z0, z1], z0 > 0
+    if c - r < 0.0:
+        return (c - r) / z0
+    return (c - r) / z1
+
+
+@wp.func
+def ratio_hi(c: float, r: float, z0: float, z1: float) -> float:
+    if c + r > 0.0:
+        return (c + r) / z0
+    return (c + r) / z1
+
+
+@wp.func
+def sphere_box(
+    c: wp.vec3, r: float, fx: float, fy: float, cx: float, cy: float, width: int, height: int, near: float
+) -> wp.vec4i:
+    """Conservative pixel box of a sphere (centre c, radius r, camera frame); see camera.sphere_pixel_box."""
+    if c[2] + r <= near:
+        return wp.vec4i(0, 0, 0, 0)
+    if c[2] - r <= near:
+        return wp.vec4i(0, 0, width, height)
+    z0 = c[2] - r
+    z1 = c[2] + r
+    u0 = int(wp.floor(fx * ratio_lo(c[0], r, z0, z1) + cx)) - 1
+    u1 = int(wp.ceil(fx * ratio_hi(c[0], r, z0, z1) + cx)) + 2
+    v0 = int(wp.floor(fy * ratio_lo(c[1], r, z0, z1) + cy)) - 1
+    v1 = int(wp.ceil(fy * ratio_hi(c[1], r, z0, z1) + cy)) + 2
+    u0 = wp.max(u0, 0)
+    v0 = wp.max(v0, 0)
+    u1 = wp.min(u1, width)
+    v1 = wp.min(v1, height)
+    if u0 >= u1 or v0 >= v1:
+        return wp.vec4i(0, 0, 0, 0)
+    return wp.vec4i(u0, v0, u1, v1)
+
+
+@wp.kernel
+def prepare_particles(
+    T_camera_objects: wp.array2d(dtype=wp.mat44),
+    radius: wp.array(dtype=float),
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    width: int,
+    height: int,
+    R_object_camera: wp.array2d(dtype=wp.mat33),
+    origin_object: wp.array2d(dtype=wp.vec3),
+    boxes: wp.array2d(dtype=wp.vec4i),
+    roi: wp.array(dtype=wp.vec4i),
+):
+    """Per particle: each object's camera-to-object rotation, the camera origin in the object frame,
+    its projected bounding-sphere box, and the union box of the particle (its region of interest)."""
+    p = wp.tid()
+    K = T_camera_objects.shape[1]
+    ru0 = int(width)
+    rv0 = int(height)
+    ru1 = int(0)
+    rv1 = int(0)
+    for k in range(K):
+        T = T_camera_objects[p, k]
+        R = wp.mat33(T[0, 0], T[0, 1], T[0, 2], T[1, 0], T[1, 1], T[1, 2], T[2, 0], T[2, 1], T[2, 2])
+        t = wp.vec3(T[0, 3], T[1, 3], T[2, 3])
+        Rt = wp.transpose(R)
+        R_object_camera[p, k] = Rt
+        origin_object[p, k] = -(Rt * t)
+        b = sphere_box(t, radius[k], fx, fy, cx, cy, width, height, 1.0e-3)
+        boxes[p, k] = b
+        if b[0] < b[2]:
+            ru0 = wp.min(ru0, b[0])
+            rv0 = wp.min(rv0, b[1])
+            ru1 = wp.max(ru1, b[2])
+            rv1 = wp.max(rv1, b[3])
+    if ru0 >= ru1:
+        roi[p] = wp.vec4i(0, 0, 0, 0)
+    else:
+        roi[p] = wp.vec4i(ru0, rv0, ru1, rv1)
+
+
+@wp.func
+def cast_support(d: wp.vec3, plane: wp.mat44, extent: wp.vec2, has_plane: int) -> float:
+    """Ray parameter of the support plane (z = 0 of its frame), NO_HIT if missed.
+
+    `plane` columns: x axis, y axis, normal (z axis), origin, all in the camera frame. A negative
+    extent means the plane is infinite; otherwise |x| <= extent[0], |y| <= extent[1] is the slab top.
+    """
+    if has_plane == 0:
+        return NO_HIT
+    n = wp.vec3(plane[0, 2], plane[1, 2], plane[2, 2])
+    o = wp.vec3(plane[0, 3], plane[1, 3], plane[2, 3])
+    den = wp.dot(d, n)
+    if wp.abs(den) < 1.0e-12:
+        return NO_HIT
+    t = wp.dot(o, n) / den
+    if t <= 0.0:
+        return NO_HIT
+    if extent[0] >= 0.0:
+        q = t * d - o
+        ex = wp.vec3(plane[0, 0], plane[1, 0], plane[2, 0])
+        ey = wp.vec3(plane[0, 1], plane[1, 1], plane[2, 1])
+        if wp.abs(wp.dot(q, ex)) > extent[0] or wp.abs(wp.dot(q, ey)) > extent[1]:
+            return NO_HIT
+    return t
+
+
+@wp.func
+def face_camera(n: wp.vec3, d: wp.vec3) -> wp.vec3:
+    m = wp.normalize(n)
+    if wp.dot(m, d) > 0.0:
+        return -m
+    return m
+
+
+@wp.func
+def cast_scene(
+    p: int,
+    u: int,
+    v: int,
+    d: wp.vec3,
+    mesh_ids: wp.array(dtype=wp.uint64),
+    R_object_camera: wp.array2d(dtype=wp.mat33),
+    origin_object: wp.array2d(dtype=wp.vec3),
+    boxes: wp.array2d(dtype=wp.vec4i),
+    use_boxes: int,
+    plane: wp.mat44,
+    extent: wp.vec2,
+    has_plane: int,
+) -> wp.vec4:
+    """Nearest hit of pixel (u, v)'s ray in particle p: (z, normal), z = 0 where nothing is hit.
+
+    With `use_boxes`, an object is only cast against where the pixel lies in its sphere box."""
+    best = cast_support(d, plane, extent, has_plane)
+    n = wp.vec3(0.0, 0.0, 0.0)
+    if best < NO_HIT:
+        n = face_camera(wp.vec3(plane[0, 2], plane[1, 2], plane[2, 2]), d)
+    K = mesh_ids.shape[0]
+    for k in range(K):
+        inside = True
+        if use_boxes != 0:
+            b = boxes[p, k]
+            inside = u >= b[0] and u < b[2] and v >= b[1] and v < b[3]
+        if inside:
+            Rt = R_object_camera[p, k]
+            q = wp.mesh_query_ray(mesh_ids[k], origin_object[p, k], Rt * d, best)
+            if q.result and q.t > 0.0 and q.t < best:
+                best = q.t
+                n = face_camera(wp.transpose(Rt) * q.normal, d)
+    if best >= NO_HIT:
+        return wp.vec4(0.0, 0.0, 0.0, 0.0)
+    return wp.vec4(best, n[0], n[1], n[2])
+
+
+@wp.func
+def pixel_terms(D: float, N: wp.vec3, hit: wp.vec4, mode: int, inv_tau_d: float, inv_tau_n: float) -> wp.vec2:
+    """The (depth, normal) terms of one observed pixel (D > 0) against one rendered pixel `hit`.
+
+    seed: ((D - D')^2 [m^2], acos(N . N') [rad]), with D' = 0 and N' = 0 where nothing is rendered.
+    robust: (min(((D - D')/tau_d)^2, 1), min(acos(N . N')/tau_n, 1)), and (1, 1) where nothing is
+    rendered; dimensionless, each in [0, 1].
+    """
+    Nr = wp.vec3(hit[1], hit[2], hit[3])
+    c = wp.clamp(wp.dot(N, Nr), -1.0, 1.0)
+    if mode == MODE_SEED:
+        e = D - hit[0]
+        return wp.vec2(e * e, wp.acos(c))
+    if hit[0] <= 0.0:
+        return wp.vec2(1.0, 1.0)
+    e = (D - hit[0]) * inv_tau_d
+    return wp.vec2(wp.min(e * e, 1.0), wp.min(wp.acos(c) * inv_tau_n, 1.0))
+
+
+@wp.kernel
+def render_images(
+    mesh_ids: wp.array(dtype=wp.uint64),
+    R_object_camera: wp.array2d(dtype=wp.mat33),
+    origin_object: wp.array2d(dtype=wp.vec3),
+    boxes: wp.array2d(dtype=wp.vec4i),
+    plane: wp.mat44,
+    extent: wp.vec2,
+    has_plane: int,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    depth: wp.array3d(dtype=float),
+    normals: wp.array3d(dtype=wp.vec3),
+):
+    """Render (P, H, W) depth [m] and camera-frame normals of every particle."""
+    p, v, u = wp.tid()
+    d = pixel_dir(u, v, fx, fy, cx, cy)
+    h = cast_scene(p, u, v, d, mesh_ids, R_object_camera, origin_object, boxes, 1, plane, extent, has_plane)
+    depth[p, v, u] = h[0]
+    normals[p, v, u] = wp.vec3(h[1], h[2], h[3])
+
+
+@wp.kernel
+def background_terms(
+    obs_depth: wp.array2d(dtype=float),
+    obs_normals: wp.array2d(dtype=wp.vec3),
+    plane: wp.mat44,
+    extent: wp.vec2,
+    has_plane: int,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    mode: int,
+    inv_tau_d: float,
+    inv_tau_n: float,
+    terms: wp.array2d(dtype=wp.vec2),
+):
+    """Per pixel, the terms of the static scene alone (the support, no object): every pixel that no
+    object covers scores this, the same for all particles, so it is summed once per observation."""
+    v, u = wp.tid()
+    D = obs_depth[v, u]
+    if D <= 0.0:
+        terms[v, u] = wp.vec2(0.0, 0.0)
+        return
+    d = pixel_dir(u, v, fx, fy, cx, cy)
+    t = cast_support(d, plane, extent, has_plane)
+    h = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    if t < NO_HIT:
+        n = face_camera(wp.vec3(plane[0, 2], plane[1, 2], plane[2, 2]), d)
+        h = wp.vec4(t, n[0], n[1], n[2])
+    terms[v, u] = pixel_terms(D, obs_normals[v, u], h, mode, inv_tau_d, inv_tau_n)
+
+
+@wp.kernel
+def score_roi(
+    mesh_ids: wp.array(dtype=wp.uint64),
+    R_object_camera: wp.array2d(dtype=wp.mat33),
+    origin_object: wp.array2d(dtype=wp.vec3),
+    boxes: wp.array2d(dtype=wp.vec4i),
+    roi: wp.array(dtype=wp.vec4i),
+    plane: wp.mat44,
+    extent: wp.vec2,
+    has_plane: int,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    obs_depth: wp.array2d(dtype=float),
+    obs_normals: wp.array2d(dtype=wp.vec3),
+    background: wp.array2d(dtype=wp.vec2),
+    mode: int,
+    inv_tau_d: float,
+    inv_tau_n: float,
+    threads: int,
+    acc: wp.array2d(dtype=float),
+):
+    """Fused render-and-score over each particle's region of interest, no image written.
+
+    Thread (p, j) walks the observed pixels j, j + threads, ... of particle p's ROI box and adds
+    (terms - background terms): outside the box the particle renders the static scene only, so
+    the full sum is the background total (host side) plus this correction."""
+    p, j = wp.tid()
+    r = roi[p]
+    w = r[2] - r[0]
+    n = w * (r[3] - r[1])
+    s1 = float(0.0)
+    s2 = float(0.0)
+    i = int(j)
+    while i < n:
+        u = r[0] + i % w
+        v = r[1] + i / w
+        D = obs_depth[v, u]
+        if D > 0.0:
+            d = pixel_dir(u, v, fx, fy, cx, cy)
+            h = cast_scene(p, u, v, d, mesh_ids, R_object_camera, origin_object, boxes, 1, plane, extent, has_plane)
+            e = pixel_terms(D, obs_normals[v, u], h, mode, inv_tau_d, inv_tau_n) - background[v, u]
+            s1 += e[0]
+            s2 += e[1]
+        i += threads
+    if s1 != 0.0:
+        wp.atomic_add(acc, p, 0, s1)
+    if s2 != 0.0:
+        wp.atomic_add(acc, p, 1, s2)
+
+
+@wp.kernel
+def score_naive(
+    mesh_ids: wp.array(dtype=wp.uint64),
+    R_object_camera: wp.array2d(dtype=wp.mat33),
+    origin_object: wp.array2d(dtype=wp.vec3),
+    boxes: wp.array2d(dtype=wp.vec4i),
+    plane: wp.mat44,
+    extent: wp.vec2,
+    has_plane: int,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    obs_depth: wp.array2d(dtype=float),
+    obs_normals: wp.array2d(dtype=wp.vec3),
+    mode: int,
+    inv_tau_d: float,
+    inv_tau_n: float,
+    acc: wp.array2d(dtype=float),
+):
+    """The naive reference: one thread per (particle, pixel), every pixel cast against every object's
+    BVH and the support, its full terms added to the particle's sums with atomics."""
+    p, v, u = wp.tid()
+    d = pixel_dir(u, v, fx, fy, cx, cy)
+    h = cast_scene(p, u, v, d, mesh_ids, R_object_camera, origin_object, boxes, 0, plane, extent, has_plane)
+    D = obs_depth[v, u]
+    if D > 0.0:
+        e = pixel_terms(D, obs_normals[v, u], h, mode, inv_tau_d, inv_tau_n)
+        wp.atomic_add(acc, p, 0, e[0])
+        wp.atomic_add(acc, p, 1, e[1])

@@ -1,0 +1,218 @@
+"""The observation likelihood of whole-scene hypotheses (seed eqs 3-6), on CUDA or the CPU.
+
+p(z | x) = exp(-lambda_r * (lambda_1 * d1 + lambda_2 * d2)), with d1 the depth and d2 the normal
+discrepancy summed over the observed pixels (0 or NaN depth is no reading and is left out; pixels
+rendered where nothing was observed therefore do not count). Two forms (`LikelihoodParams.mode`):
+
+- "seed", the pure form: d1 = sum (D - D')^2 [m^2], d2 = sum acos(N . N') [rad], where a pixel
+  that renders nothing has D' = 0 and N' = 0 (so it costs D^2 and pi/2).
+- "robust" (default): each pixel's terms truncated and normalised, min(((D - D')/tau_d)^2, 1) and
+  min(acos(N . N')/tau_n, 1), and (1, 1) for an observed pixel that renders nothing. d1 and d2 are
+  then counts of "pixel-equivalents" and lambda_1, lambda_2 weigh like with like; a pixel the
+  model cannot explain (clutter, a sensor artefact) costs at most 1 however wrong it is.
+
+Strategy "roi" (default) casts only the pixels inside each particle's region of interest (the
+union of its objects' projected bounding spheres) and fuses render and score, so no image is
+written: everything outside renders the static support alone, whose terms are summed once per
+observation. Strategy "naive" casts every pixel against every object (the reference it is
+benchmarked against). On CUDA the iteration is captured in a CUDA graph per particle count.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from domain.errors import UnknownChoiceError, choices_message
+from domain.types import CameraIntrinsics
+from perception import kernels
+from perception.models import ModelLibrary
+from perception.observation import clean_depth
+from perception.renderer import SceneRenderer
+
+MODES = ("seed", "robust")
+STRATEGIES = ("roi", "naive")
+
+
+@dataclass(frozen=True)
+class LikelihoodParams:
+    """Weights of the likelihood and its robust truncation.
+
+    lambda_r: the scale in p = exp(-lambda_r * d); lambda_1, lambda_2: the depth and normal weights,
+    lambda_1 + lambda_2 == 1; mode: "seed" or "robust" (see the module docstring); tau_depth [m]:
+    the depth error at which a pixel's depth term saturates (robust); tau_normal [rad]: the normal
+    angle at which its normal term saturates (robust).
+    """
+
+    lambda_r: float = 1.0
+    lambda_1: float = 0.5
+    lambda_2: float = 0.5
+    mode: str = "robust"
+    tau_depth: float = 0.02
+    tau_normal: float = math.pi / 4
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise UnknownChoiceError(choices_message("likelihood mode", self.mode, MODES))
+        if not (self.lambda_1 >= 0 and self.lambda_2 >= 0 and abs(self.lambda_1 + self.lambda_2 - 1.0) < 1e-9):
+            raise ValueError(f"lambda_1 and lambda_2 must be >= 0 and sum to 1, got {self.lambda_1} + {self.lambda_2}")
+        if not self.lambda_r > 0:
+            raise ValueError(f"lambda_r must be positive, got {self.lambda_r}")
+        if not (self.tau_depth > 0 and self.tau_normal > 0):
+            raise ValueError(f"tau_depth and tau_normal must be positive, got {self.tau_depth}, {self.tau_normal}")
+
+    def log_weight(self, d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
+        return -self.lambda_r * (self.lambda_1 * np.asarray(d1) + self.lambda_2 * np.asarray(d2))
+
+
+@dataclass(frozen=True, eq=False)
+class LikelihoodResult:
+    """Per particle (P,) float64: the depth and normal discrepancies and the log-likelihood."""
+
+    d1: np.ndarray
+    d2: np.ndarray
+    log_weight: np.ndarray
+
+
+class SceneLikelihood:
+    """Scores P whole-scene hypotheses against one depth observation. Allocates once, then launches."""
+
+    def __init__(
+        self,
+        models: ModelLibrary,
+        object_names: Sequence[str],
+        intrinsics: CameraIntrinsics,
+        max_particles: int,
+        *,
+        device: str = "cpu",
+        params: LikelihoodParams = LikelihoodParams(),
+        T_camera_support: np.ndarray | None = None,
+        support_half_extents: tuple[float, float] | None = None,
+        strategy: str = "roi",
+        threads_per_particle: int | None = None,
+        use_graph: bool = True,
+    ) -> None:
+        if strategy not in STRATEGIES:
+            raise UnknownChoiceError(choices_message("likelihood strategy", strategy, STRATEGIES))
+        self.params = params
+        self.strategy = strategy
+        self.renderer = SceneRenderer(
+            models, object_names, intrinsics, max_particles, device=device,
+            T_camera_support=T_camera_support, support_half_extents=support_half_extents,
+        )
+        r = self.renderer
+        dev = r.device
+        self.device = dev
+        self.intrinsics = intrinsics
+        self.object_names = r.object_names
+        self.max_particles = r.max_particles
+        self.threads = int(threads_per_particle or (512 if dev.is_cuda else 1))
+        self.use_graph = bool(use_graph and dev.is_cuda)
+        H, W = intrinsics.height, intrinsics.width
+        self._obs_depth = wp.zeros((H, W), dtype=float, device=dev)
+        self._obs_normals = wp.zeros((H, W), dtype=wp.vec3, device=dev)
+        self._background = wp.zeros((H, W), dtype=wp.vec2, device=dev)
+        self._background_total = np.zeros(2)
+        self._acc = wp.zeros((self.max_particles, 2), dtype=float, device=dev)
+        self._acc_host = wp.zeros((self.max_particles, 2), dtype=float, device="cpu", pinned=dev.is_cuda) if dev.is_cuda else self._acc
+        self._acc_host_np = self._acc_host.numpy()
+        self._graphs: dict[int, object] = {}
+        self._has_observation = False
+        self._mode = kernels.MODE_SEED if params.mode == "seed" else kernels.MODE_ROBUST
+
+    @property
+    def _score_consts(self) -> list:
+        p = self.params
+        return [int(self._mode), float(1.0 / p.tau_depth), float(1.0 / p.tau_normal)]
+
+    def set_observation(self, depth: np.ndarray, normals: np.ndarray | None = None) -> None:
+        """Depth (H, W) [m] (0/NaN = no reading) and normals (H, W, 3) in the camera frame.
+
+        Without `normals` they are estimated by `perception.observation.estimate_normals` (open3d).
+        """
+        k = self.intrinsics
+        d = clean_depth(depth, k)
+        if normals is None:
+            from perception.observation import estimate_normals
+
+            normals = estimate_normals(d, k)
+        n = np.asarray(normals, dtype=np.float32)
+        if n.shape != (k.height, k.width, 3):
+            from domain.errors import ObservationError
+
+            raise ObservationError(f"normals must be ({k.height}, {k.width}, 3), got {n.shape}")
+        n = np.where(np.isfinite(n), n, 0.0).astype(np.float32)
+        self._obs_depth.assign(d)
+        self._obs_normals.assign(n)
+        r = self.renderer
+        wp.launch(
+            kernels.background_terms,
+            dim=(k.height, k.width),
+            inputs=[self._obs_depth, self._obs_normals, r.plane, r.extent, r.has_plane, *r.camera_args, *self._score_consts],
+            outputs=[self._background],
+            device=self.device,
+        )
+        self._background_total = self._background.numpy().astype(np.float64).sum(axis=(0, 1))
+        self._has_observation = True
+
+    def _launch(self, P: int) -> None:
+        r = self.renderer
+        k = self.intrinsics
+        self._acc.zero_()
+        r.launch_prepare(P)
+        if self.strategy == "roi":
+            wp.launch(
+                kernels.score_roi,
+                dim=(P, self.threads),
+                inputs=[r.mesh_ids, r.R_object_camera, r.origin_object, r.boxes, r.roi, r.plane, r.extent,
+                        r.has_plane, *r.camera_args, self._obs_depth, self._obs_normals, self._background,
+                        *self._score_consts, self.threads],
+                outputs=[self._acc],
+                device=self.device,
+            )
+        else:
+            wp.launch(
+                kernels.score_naive,
+                dim=(P, k.height, k.width),
+                inputs=[r.mesh_ids, r.R_object_camera, r.origin_object, r.boxes, r.plane, r.extent, r.has_plane,
+                        *r.camera_args, self._obs_depth, self._obs_normals, *self._score_consts],
+                outputs=[self._acc],
+                device=self.device,
+            )
+
+    def evaluate(self, T_camera_objects: np.ndarray) -> LikelihoodResult:
+        """Score particles T_camera_objects (P, K, 4, 4) [m], objects in `object_names` order."""
+        if not self._has_observation:
+            from domain.errors import ObservationError
+
+            raise ObservationError("set_observation() must be called before evaluate()")
+        P = self.renderer.upload(T_camera_objects)
+        if self.use_graph:
+            graph = self._graphs.get(P)
+            if graph is None:
+                with wp.ScopedCapture(device=self.device) as capture:
+                    self._launch(P)
+                graph = self._graphs[P] = capture.graph
+            wp.capture_launch(graph)
+        else:
+            self._launch(P)
+        if self.device.is_cuda:
+            wp.copy(self._acc_host, self._acc)
+            wp.synchronize_device(self.device)
+        acc = self._acc_host_np[:P].astype(np.float64)
+        if self.strategy == "roi":
+            acc = acc + self._background_total
+        d1, d2 = acc[:, 0].copy(), acc[:, 1].copy()
+        return LikelihoodResult(d1=d1, d2=d2, log_weight=self.params.log_weight(d1, d2))
+
+    def render(self, T_camera_objects: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Depth (P, H, W) float32 [m] (0 = no hit) and unit normals (P, H, W, 3), camera frame."""
+        return self.renderer.render(T_camera_objects)
+
+    def regions(self, T_camera_objects: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per-object sphere boxes (P, K, 4) and per-particle ROI boxes (P, 4), for inspection."""
+        return self.renderer.regions(T_camera_objects)

@@ -1,0 +1,154 @@
+"""The batched scene renderer: P whole-scene hypotheses of K objects, plus the static support.
+
+`SceneRenderer` is the host side of `perception.kernels`: it chooses the device, builds one Warp
+mesh (BVH) per model once, allocates every per-particle buffer for `max_particles` in `__init__`,
+and afterwards only copies poses in and launches. Only numpy, trimesh and warp are needed.
+
+The support surface is the z = 0 plane of `T_camera_support` (its normal is that frame's z axis):
+known static geometry, infinite unless `support_half_extents` (x, y) [m] make it a finite
+rectangle (a table top) centred on that frame's origin. Without `T_camera_support` the static
+scene is empty.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import warp as wp
+
+from domain.errors import UnknownChoiceError, choices_message
+from domain.types import CameraIntrinsics
+from perception import kernels
+from perception.models import ModelLibrary
+
+
+def resolve_device(device: str) -> "wp.context.Device":
+    """The Warp device named `device` ("cpu", "cuda", "cuda:0", ...); UnknownChoiceError otherwise."""
+    try:
+        return wp.get_device(device)
+    except (RuntimeError, ValueError, KeyError) as exc:
+        valid = [d.alias for d in wp.get_devices()]
+        raise UnknownChoiceError(choices_message("device", str(device), valid)) from exc
+
+
+class SceneRenderer:
+    """Renders depth [m] and camera-frame unit normals of many scene hypotheses at once."""
+
+    def __init__(
+        self,
+        models: ModelLibrary,
+        object_names: Sequence[str],
+        intrinsics: CameraIntrinsics,
+        max_particles: int,
+        *,
+        device: str = "cpu",
+        T_camera_support: np.ndarray | None = None,
+        support_half_extents: tuple[float, float] | None = None,
+    ) -> None:
+        if max_particles < 1:
+            raise ValueError(f"max_particles must be at least 1, got {max_particles}")
+        names = tuple(object_names)
+        if not names:
+            raise ValueError("a scene needs at least one object")
+        for n in names:
+            models.radius(n)  # UnknownObjectError, listing the models, for a name not in the library
+        self.device = resolve_device(device)
+        self.intrinsics = intrinsics
+        self.object_names = names
+        self.max_particles = int(max_particles)
+        K, P = len(names), self.max_particles
+        dev = self.device
+        wp.load_module(kernels, device=dev)
+
+        self._meshes: dict[str, wp.Mesh] = {}
+        for n in dict.fromkeys(names):
+            pts = wp.array(models.vertices(n), dtype=wp.vec3, device=dev)
+            idx = wp.array(models.faces(n).reshape(-1), dtype=wp.int32, device=dev)
+            self._meshes[n] = wp.Mesh(points=pts, indices=idx, bvh_constructor="sah")
+        self.mesh_ids = wp.array(np.array([self._meshes[n].id for n in names], dtype=np.uint64), dtype=wp.uint64, device=dev)
+        self.radius = wp.array(np.array([models.radius(n) for n in names], dtype=np.float32), dtype=float, device=dev)
+
+        self.T_camera_objects = wp.zeros((P, K), dtype=wp.mat44, device=dev)
+        self.R_object_camera = wp.zeros((P, K), dtype=wp.mat33, device=dev)
+        self.origin_object = wp.zeros((P, K), dtype=wp.vec3, device=dev)
+        self.boxes = wp.zeros((P, K), dtype=wp.vec4i, device=dev)
+        self.roi = wp.zeros(P, dtype=wp.vec4i, device=dev)
+        if dev.is_cuda:
+            self._T_host = wp.zeros((P, K), dtype=wp.mat44, device="cpu", pinned=True)
+        else:
+            self._T_host = self.T_camera_objects
+        self._T_host_np = self._T_host.numpy()
+
+        self.has_plane = 0
+        plane = np.eye(4, dtype=np.float32)
+        extent = np.array([-1.0, -1.0], dtype=np.float32)
+        if T_camera_support is not None:
+            T = np.asarray(T_camera_support, dtype=np.float64)
+            if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+                raise ValueError(f"T_camera_support must be a finite (4, 4) transform, got shape {T.shape}")
+            plane = T.astype(np.float32)
+            self.has_plane = 1
+            if support_half_extents is not None:
+                ex = np.asarray(support_half_extents, dtype=np.float32)
+                if ex.shape != (2,) or np.any(ex <= 0):
+                    raise ValueError(f"support_half_extents must be two positive lengths [m], got {support_half_extents}")
+                extent = ex
+        self.plane = wp.mat44(*plane.reshape(-1).tolist())
+        self.extent = wp.vec2(float(extent[0]), float(extent[1]))
+
+    @property
+    def camera_args(self) -> tuple[float, float, float, float]:
+        k = self.intrinsics
+        return (float(k.fx), float(k.fy), float(k.cx), float(k.cy))
+
+    def upload(self, T_camera_objects: np.ndarray) -> int:
+        """Copy particle poses (P, K, 4, 4) [m] into the device buffer; returns P. No allocation."""
+        T = np.asarray(T_camera_objects)
+        K = len(self.object_names)
+        if T.ndim != 4 or T.shape[1:] != (K, 4, 4):
+            raise ValueError(f"T_camera_objects must be (P, {K}, 4, 4), got {T.shape}")
+        P = T.shape[0]
+        if not 1 <= P <= self.max_particles:
+            raise ValueError(f"between 1 and max_particles={self.max_particles} particles, got {P}")
+        self._T_host_np[:P] = T
+        if self.device.is_cuda:
+            wp.copy(self.T_camera_objects, self._T_host)
+        return P
+
+    def launch_prepare(self, P: int) -> None:
+        """Inverse poses, sphere boxes and the region of interest of particles [0, P)."""
+        k = self.intrinsics
+        wp.launch(
+            kernels.prepare_particles,
+            dim=P,
+            inputs=[self.T_camera_objects, self.radius, *self.camera_args, int(k.width), int(k.height)],
+            outputs=[self.R_object_camera, self.origin_object, self.boxes, self.roi],
+            device=self.device,
+        )
+
+    def regions(self, T_camera_objects: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per-object sphere boxes (P, K, 4) and per-particle ROI boxes (P, 4), (u0, v0, u1, v1)."""
+        P = self.upload(T_camera_objects)
+        self.launch_prepare(P)
+        return self.boxes.numpy()[:P].copy(), self.roi.numpy()[:P].copy()
+
+    def render(self, T_camera_objects: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Depth (P, H, W) float32 [m] (0 = no hit) and unit normals (P, H, W, 3) facing the camera.
+
+        Allocates its (P, H, W) outputs on every call: for inspection and tests, not the filter loop.
+        """
+        P = self.upload(T_camera_objects)
+        self.launch_prepare(P)
+        k = self.intrinsics
+        depth = wp.zeros((P, k.height, k.width), dtype=float, device=self.device)
+        normals = wp.zeros((P, k.height, k.width), dtype=wp.vec3, device=self.device)
+        wp.launch(
+            kernels.render_images,
+            dim=(P, k.height, k.width),
+            inputs=[self.mesh_ids, self.R_object_camera, self.origin_object, self.boxes, self.plane, self.extent,
+                    self.has_plane, *self.camera_args],
+            outputs=[depth, normals],
+            device=self.device,
+        )
+        return depth.numpy(), normals.numpy()
