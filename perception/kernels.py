@@ -275,7 +275,7 @@ def score_roi(
     inv_tau_d: float,
     inv_tau_n: float,
     threads: int,
-    acc: wp.array2d(dtype=float),
+    acc: wp.array2d(dtype=wp.float64),
 ):
     """Fused render-and-score over each particle's region of interest, no image written.
 
@@ -286,8 +286,8 @@ def score_roi(
     r = roi[p]
     w = r[2] - r[0]
     n = w * (r[3] - r[1])
-    s1 = float(0.0)
-    s2 = float(0.0)
+    s1 = wp.float64(0.0)  # float64: the sum is a small correction to a large background total
+    s2 = wp.float64(0.0)
     i = int(j)
     while i < n:
         u = r[0] + i % w
@@ -296,13 +296,14 @@ def score_roi(
         if D > 0.0:
             d = pixel_dir(u, v, fx, fy, cx, cy)
             h = cast_scene(p, u, v, d, mesh_ids, R_object_camera, origin_object, boxes, 1, plane, extent, has_plane)
-            e = pixel_terms(D, obs_normals[v, u], h, mode, inv_tau_d, inv_tau_n) - background[v, u]
-            s1 += e[0]
-            s2 += e[1]
+            e = pixel_terms(D, obs_normals[v, u], h, mode, inv_tau_d, inv_tau_n)
+            b = background[v, u]
+            s1 += wp.float64(e[0]) - wp.float64(b[0])
+            s2 += wp.float64(e[1]) - wp.float64(b[1])
         i += threads
-    if s1 != 0.0:
+    if s1 != wp.float64(0.0):
         wp.atomic_add(acc, p, 0, s1)
-    if s2 != 0.0:
+    if s2 != wp.float64(0.0):
         wp.atomic_add(acc, p, 1, s2)
 
 
@@ -324,7 +325,7 @@ def score_naive(
     mode: int,
     inv_tau_d: float,
     inv_tau_n: float,
-    acc: wp.array2d(dtype=float),
+    acc: wp.array2d(dtype=wp.float64),
 ):
     """The naive reference: one thread per (particle, pixel), every pixel cast against every object's
     BVH and the support, its full terms added to the particle's sums with atomics."""
@@ -334,5 +335,5 @@ def score_naive(
     D = obs_depth[v, u]
     if D > 0.0:
         e = pixel_terms(D, obs_normals[v, u], h, mode, inv_tau_d, inv_tau_n)
-        wp.atomic_add(acc, p, 0, e[0])
-        wp.atomic_add(acc, p, 1, e[1])
+        wp.atomic_add(acc, p, 0, wp.float64(e[0]))
+        wp.atomic_add(acc, p, 1, wp.float64(e[1]))

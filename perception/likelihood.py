@@ -117,8 +117,8 @@ class SceneLikelihood:
         self._obs_normals = wp.zeros((H, W), dtype=wp.vec3, device=dev)
         self._background = wp.zeros((H, W), dtype=wp.vec2, device=dev)
         self._background_total = np.zeros(2)
-        self._acc = wp.zeros((self.max_particles, 2), dtype=float, device=dev)
-        self._acc_host = wp.zeros((self.max_particles, 2), dtype=float, device="cpu", pinned=dev.is_cuda) if dev.is_cuda else self._acc
+        self._acc = wp.zeros((self.max_particles, 2), dtype=wp.float64, device=dev)
+        self._acc_host = wp.zeros((self.max_particles, 2), dtype=wp.float64, device="cpu", pinned=True) if dev.is_cuda else self._acc
         self._acc_host_np = self._acc_host.numpy()
         self._graphs: dict[int, object] = {}
         self._has_observation = False

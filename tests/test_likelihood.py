@@ -1,0 +1,156 @@
+"""The Warp likelihood against a NumPy one computed from independent (open3d) renders."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from test_render import INTRINSICS, random_particles, reference_render, support_frame, test_models
+
+from domain.errors import ObservationError, UnknownChoiceError
+from perception.likelihood import LikelihoodParams, SceneLikelihood
+from perception.models import ModelLibrary
+
+
+def reference_likelihood(obs_d, obs_n, ren_d, ren_n, params: LikelihoodParams):
+    """d1, d2 (P,) in NumPy, float64, straight from the definitions in perception.likelihood."""
+    D = np.where(np.isfinite(obs_d) & (obs_d > 0), obs_d, 0.0)
+    valid = D > 0
+    ang = np.arccos(np.clip(np.einsum("...i,...i", obs_n[None], ren_n), -1.0, 1.0))
+    if params.mode == "seed":
+        t1 = (D[None] - ren_d) ** 2
+        t2 = ang
+    else:
+        hit = ren_d > 0
+        t1 = np.where(hit, np.minimum(((D[None] - ren_d) / params.tau_depth) ** 2, 1.0), 1.0)
+        t2 = np.where(hit, np.minimum(ang / params.tau_normal, 1.0), 1.0)
+    d1 = (t1 * valid).sum(axis=(1, 2))
+    d2 = (t2 * valid).sum(axis=(1, 2))
+    return d1, d2
+
+
+def observation_of(rng, meshes, T_true, T_support):
+    """A noisy observation of the scene T_true (1, K, 4, 4): depth with holes (0 and NaN), normals."""
+    d, n = reference_render(meshes, T_true, INTRINSICS, T_support)
+    d, n = d[0], n[0]
+    d = d + rng.normal(0.0, 0.001, d.shape) * (d > 0)
+    n = n + rng.normal(0.0, 0.03, n.shape)
+    n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-9)
+    holes = rng.random(d.shape)
+    d[holes < 0.07] = 0.0
+    d[(holes >= 0.07) & (holes < 0.1)] = np.nan
+    return d.astype(np.float32), n.astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def meshes():
+    return test_models()
+
+
+@pytest.fixture(scope="module")
+def library(meshes) -> ModelLibrary:
+    return ModelLibrary.from_trimesh(meshes)
+
+
+def particles_around(rng, T_true, P):
+    """P particles: the truth, small perturbations of it, and random scenes."""
+    K = T_true.shape[1]
+    T = random_particles(rng, P, K)
+    T[: P // 2] = T_true[0]
+    T[1 : P // 2, :, :3, 3] += rng.normal(0.0, 0.01, (P // 2 - 1, K, 3))
+    return T
+
+
+@pytest.mark.parametrize("mode", ["robust", "seed"])
+@pytest.mark.parametrize("with_support", [True, False])
+def test_likelihood_matches_numpy_reference(library, meshes, mode, with_support) -> None:
+    rng = np.random.default_rng(100 + 2 * with_support + (mode == "seed"))
+    names = list(library.names)
+    ms = [meshes[n] for n in names]
+    Ts = support_frame() if with_support else None
+    T_true = random_particles(rng, 1, len(names))
+    obs_d, obs_n = observation_of(rng, ms, T_true, Ts)
+    params = LikelihoodParams(lambda_r=0.7, lambda_1=0.3, lambda_2=0.7, mode=mode)
+    P = 10
+    T = particles_around(rng, T_true, P)
+    lik = SceneLikelihood(library, names, INTRINSICS, 16, params=params, T_camera_support=Ts)
+    lik.set_observation(obs_d, obs_n)
+    got = lik.evaluate(T)
+    ref_d, ref_n = reference_render(ms, T, INTRINSICS, Ts)
+    d1, d2 = reference_likelihood(obs_d, obs_n, ref_d, ref_n, params)
+    lw = -0.7 * (0.3 * d1 + 0.7 * d2)
+    assert got.d1.shape == got.d2.shape == got.log_weight.shape == (P,)
+    np.testing.assert_allclose(got.log_weight, lw, rtol=1e-3)
+    # atol: float32 rendering leaves ~1e-7 m per pixel, which shows in a near-zero seed d1 [m^2]
+    np.testing.assert_allclose(got.d1, d1, rtol=1e-3, atol=1e-4)
+    np.testing.assert_allclose(got.d2, d2, rtol=1e-3)
+    np.testing.assert_allclose(got.log_weight, params.log_weight(got.d1, got.d2), rtol=1e-12)
+    # scored from the renderer's own images, the fused ROI kernel must agree far closer
+    own_d, own_n = lik.render(T)
+    e1, e2 = reference_likelihood(obs_d, obs_n, own_d, own_n, params)
+    np.testing.assert_allclose(got.d1, e1, rtol=2e-5, atol=1e-6)
+    np.testing.assert_allclose(got.d2, e2, rtol=2e-5)
+    # and the truth explains its own observation best
+    assert np.argmax(got.log_weight) == 0
+
+
+def test_roi_equals_naive_and_tolerates_fewer_particles(library, meshes) -> None:
+    rng = np.random.default_rng(7)
+    names = list(library.names)
+    Ts = support_frame()
+    T_true = random_particles(rng, 1, len(names))
+    obs_d, obs_n = observation_of(rng, [meshes[n] for n in names], T_true, Ts)
+    kw = dict(T_camera_support=Ts, params=LikelihoodParams(mode="robust"))
+    roi = SceneLikelihood(library, names, INTRINSICS, 12, **kw)
+    naive = SceneLikelihood(library, names, INTRINSICS, 12, strategy="naive", **kw)
+    for lik in (roi, naive):
+        lik.set_observation(obs_d, obs_n)
+    T = particles_around(rng, T_true, 12)
+    T[3, 1, 2, 3] = 0.02  # an object through the near plane
+    T[4, 0, 2, 3] = -2.0  # one behind the camera
+    a, b = roi.evaluate(T), naive.evaluate(T)
+    np.testing.assert_allclose(a.d1, b.d1, rtol=1e-4)
+    np.testing.assert_allclose(a.d2, b.d2, rtol=1e-4)
+    few = roi.evaluate(T[:5])  # fewer particles than allocated, after more
+    np.testing.assert_allclose(few.log_weight, a.log_weight[:5], rtol=1e-6)
+    np.testing.assert_allclose(roi.evaluate(T).log_weight, a.log_weight, rtol=1e-6)  # no state leaks
+
+
+def test_observation_changes_the_score(library, meshes) -> None:
+    rng = np.random.default_rng(8)
+    names = list(library.names)
+    T_true = random_particles(rng, 1, len(names))
+    obs_d, obs_n = observation_of(rng, [meshes[n] for n in names], T_true, None)
+    lik = SceneLikelihood(library, names, INTRINSICS, 4)
+    lik.set_observation(obs_d, obs_n)
+    first = lik.evaluate(T_true).log_weight
+    lik.set_observation(np.where(np.isfinite(obs_d), obs_d + 0.05, 0.0), obs_n)  # 5 cm farther away
+    assert lik.evaluate(T_true).log_weight[0] < first[0]
+
+
+def test_bad_inputs(library) -> None:
+    names = list(library.names)
+    with pytest.raises(ValueError, match="sum to 1"):
+        LikelihoodParams(lambda_1=0.5, lambda_2=0.6)
+    with pytest.raises(UnknownChoiceError, match="valid: robust, seed"):
+        LikelihoodParams(mode="pure")
+    with pytest.raises(UnknownChoiceError, match="valid: naive, roi"):
+        SceneLikelihood(library, names, INTRINSICS, 2, strategy="fast")
+    lik = SceneLikelihood(library, names, INTRINSICS, 2)
+    with pytest.raises(ObservationError, match="set_observation"):
+        lik.evaluate(np.tile(np.eye(4), (1, 3, 1, 1)))
+    with pytest.raises(ObservationError, match="no valid pixel"):
+        lik.set_observation(np.full((120, 160), np.nan, dtype=np.float32), np.zeros((120, 160, 3)))
+    with pytest.raises(ObservationError, match="160x120"):
+        lik.set_observation(np.ones((10, 10), dtype=np.float32), np.zeros((10, 10, 3)))
+    lik.set_observation(np.ones((120, 160), dtype=np.float32), np.zeros((120, 160, 3)))
+    with pytest.raises(ValueError, match="max_particles=2"):
+        lik.evaluate(np.tile(np.eye(4), (3, 3, 1, 1)))
+    with pytest.raises(ValueError, match=r"\(P, 3, 4, 4\)"):
+        lik.evaluate(np.tile(np.eye(4), (1, 2, 1, 1)))
+
+
+def test_default_params_are_the_documented_ones() -> None:
+    p = LikelihoodParams()
+    assert p.mode == "robust" and p.lambda_1 + p.lambda_2 == 1.0 and p.tau_normal == pytest.approx(math.pi / 4)
