@@ -1,0 +1,148 @@
+"""Goal-scene sidecars: the shipped ones load and agree with their problems; bad ones name the field."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+from domain.errors import PDDLSyntaxError, SceneFormatError, UnknownObjectError
+from domain.scenefile import Fact, load_goal_scene, parse_sexpr
+from domain.types import ObjectRole
+from problems import PROBLEMS_DIR, shipped_scenes
+
+
+@pytest.mark.parametrize("scene", sorted(shipped_scenes()))
+def test_shipped_scene_loads_consistently(scene):
+    g = load_goal_scene(PROBLEMS_DIR / f"{scene}.pddl")
+    init = {str(f) for f in g.init}
+    for obj, q in (f.args for f in g.init if f.predicate == "pose"):
+        assert g.initial.get(obj).T_world_object.isclose(g.T_world_at(obj, q), atol=1e-3)
+    for o in g.initial.objects:
+        assert f"(geom {o.name} " in " ".join(init)
+    assert g.goal and all(isinstance(f, Fact) for f in g.goal)
+
+
+def test_seed_scene_contents():
+    g = load_goal_scene(PROBLEMS_DIR / "seed.pddl")
+    assert set(g.initial.names) == {"table", "spray1", "spray2", "pot"}
+    assert g.initial.get("table").role is ObjectRole.SURFACE
+    assert g.initial.get("pot").geometry.mesh.is_file()
+    assert Fact("pose", ("pot", "q-spray1")) in g.goal
+    # An object resting in a slot stands with its lowest point on the slot: table top 0.75 m.
+    import trimesh
+
+    mesh = trimesh.load(g.initial.get("pot").geometry.mesh, force="mesh")
+    lowest = g.T_world_at("pot", "q-left").apply(mesh.vertices)[:, 2].min()
+    assert lowest == pytest.approx(0.75, abs=1e-6)
+
+
+def test_container_scene_roles():
+    g = load_goal_scene(PROBLEMS_DIR / "container.pddl")
+    assert g.initial.get("bin").role is ObjectRole.CONTAINER
+    assert set(g.goal) == {Fact("in", ("mug", "bin")), Fact("in", ("can", "bin"))}
+
+
+def _copy(tmp_path, scene="seed"):
+    for suffix in (".pddl", ".scene.toml"):
+        shutil.copy(PROBLEMS_DIR / f"{scene}{suffix}", tmp_path / f"{scene}{suffix}")
+    shutil.copytree(PROBLEMS_DIR / "meshes", tmp_path / "meshes")
+    return tmp_path / f"{scene}.pddl", tmp_path / f"{scene}.scene.toml"
+
+
+@pytest.mark.parametrize(
+    "old,new,error,field",
+    [
+        ('xyz = [0.70, 0.20, 0.875]', 'xzy = [0.70, 0.20, 0.875]', SceneFormatError, "'xzy'"),
+        ('xyz = [0.70, 0.20, 0.875]', 'xyz = [0.70, 0.20]', SceneFormatError, "object.spray1.xyz"),
+        ('xyz = [0.70, 0.20, 0.875]', 'xyz = [0.70, 0.20, 0.95]', SceneFormatError, "object.spray1"),
+        ('[pose.q-right]\nxyz = [0.95, -0.35, 0.75]\nrpy = [0.0, 0.0, -1.5708]', '', SceneFormatError, "pose.q-right"),
+        ('mesh = "meshes/watering_pot.stl"', 'mesh = "meshes/nope.stl"', SceneFormatError, "geometry.watering-pot.mesh"),
+        ('mesh = "meshes/watering_pot.stl"', 'cylinder = [0.07, -0.2]', SceneFormatError, "geometry.watering-pot.cylinder"),
+        ('geometry = "watering-pot"', 'geometry = "spray-bottle"', SceneFormatError, "object.pot.geometry"),
+        ('geometry = "watering-pot"', 'geometry = "kettle"', UnknownObjectError, "object.pot.geometry"),
+        ('[object.pot]', '[object.pan]\ngeometry = "watering-pot"\nxyz = [0, 0, 0]\n[object.pot]',
+         UnknownObjectError, "object.pan"),
+        ('[pose.q-left]', '[pose.q-nowhere]\nxyz = [0, 0, 0]\n[pose.q-left]', UnknownObjectError, "pose.q-nowhere"),
+        ('[geometry.tabletop]', 'colour = "red"\n[geometry.tabletop]', SceneFormatError, "'colour'"),
+        ('[object.spray1]', '[object.spray1\n', SceneFormatError, "TOML"),
+    ],
+)
+def test_bad_sidecar_names_the_field(tmp_path, old, new, error, field):
+    problem, sidecar = _copy(tmp_path)
+    text = sidecar.read_text()
+    assert old in text
+    sidecar.write_text(text.replace(old, new, 1))
+    with pytest.raises(error) as err:
+        load_goal_scene(problem)
+    assert field in str(err.value)
+
+
+def test_object_without_sidecar_entry(tmp_path):
+    problem, sidecar = _copy(tmp_path)
+    text = sidecar.read_text()
+    start = text.index("[object.spray2]")
+    sidecar.write_text(text[:start] + text[text.index("[object.pot]"):])
+    with pytest.raises(SceneFormatError, match="object.spray2"):
+        load_goal_scene(problem)
+
+
+def test_init_must_place_each_movable_once(tmp_path):
+    problem, _ = _copy(tmp_path)
+    problem.write_text(problem.read_text().replace("(on spray2 table) ", ""))
+    with pytest.raises(SceneFormatError, match="spray2"):
+        load_goal_scene(problem)
+
+
+def test_unknown_object_in_goal(tmp_path):
+    problem, _ = _copy(tmp_path)
+    problem.write_text(problem.read_text().replace("(pose pot q-spray1)", "(pose pot q-moon)"))
+    with pytest.raises(UnknownObjectError, match="q-moon"):
+        load_goal_scene(problem)
+
+
+def test_sexpr_reader_reports_unbalanced_parentheses():
+    assert parse_sexpr("(a (b c) ; comment )\n d)") == [["a", ["b", "c"], "d"]]
+    with pytest.raises(PDDLSyntaxError, match="line 1: .* never closed"):
+        parse_sexpr("(a\n (b c)", "x.pddl")
+    with pytest.raises(PDDLSyntaxError, match="unexpected"):
+        parse_sexpr("(a))", "x.pddl")
+
+
+@pytest.mark.parametrize("scene", ["container", "rearrange10"])
+def test_pddl_writer_round_trip(tmp_path, scene):
+    """A problem written with UP's PDDLWriter reads back with the same objects, init and goal,
+    and writing it again gives the same text."""
+    from unified_planning.io import PDDLReader, PDDLWriter
+
+    from planner import load_problem
+
+    def facts(p):
+        return {str(k) for k, v in p.initial_values.items() if v.bool_constant_value()}
+
+    original = load_problem(PROBLEMS_DIR / f"{scene}.pddl")
+    texts = []
+    problem = original
+    for i in range(2):
+        writer = PDDLWriter(problem)
+        writer.write_domain(str(tmp_path / f"d{i}.pddl"))
+        writer.write_problem(str(tmp_path / f"p{i}.pddl"))
+        texts.append(((tmp_path / f"d{i}.pddl").read_text(), (tmp_path / f"p{i}.pddl").read_text()))
+        problem = PDDLReader().parse_problem(str(tmp_path / f"d{i}.pddl"), str(tmp_path / f"p{i}.pddl"))
+        assert {(o.name, o.type.name) for o in problem.all_objects} == {
+            (o.name, o.type.name) for o in original.all_objects}
+        assert facts(problem) == facts(original)
+        assert {str(g) for g in problem.goals} == {str(g) for g in original.goals}
+        assert {a.name: len(a.parameters) for a in problem.actions} == {
+            a.name: len(a.parameters) for a in original.actions}
+    assert texts[0][0].replace(texts[0][0].split()[2], "") == texts[1][0].replace(texts[1][0].split()[2], "")
+
+
+def test_random_tower_scene_is_seeded():
+    from problems.towers import problem_text, random_scene
+
+    a = problem_text(random_scene(8, np.random.default_rng(3)))
+    b = problem_text(random_scene(8, np.random.default_rng(3)))
+    c = problem_text(random_scene(8, np.random.default_rng(4)))
+    assert a == b and a != c
