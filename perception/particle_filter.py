@@ -1,0 +1,580 @@
+"""The scene particle filter: each particle is a whole scene, every object's 6-DoF pose.
+
+As in the seed (Sui et al.), particles start spread over the camera's view above the support
+plane, are weighted by the rendered-depth likelihood and resampled (low-variance) each iteration
+while their diffusion anneals. Beyond the seed:
+
+- depth-seeded initialisation: most position hypotheses come from the points above the plane (and
+  the centroids of their DBSCAN-like clusters), pushed back along the viewing ray by a fraction
+  of the object's radius; half the orientations rest the object on a face of its bounding box;
+- coordinate-wise (per-object) search: an iteration diffuses one object of every particle, so the
+  change of the whole-scene score is that object's doing;
+- adaptive annealing of lambda_r: each iteration's scale is the one that leaves a scheduled
+  effective sample size (from half the particles down to a tenth), so the filter is independent of
+  the likelihood's absolute scale (resolution, pixel counts);
+- physical constraints: a hypothesis whose object sinks into the table, or into another object,
+  beyond a tolerance gets zero weight (exact convex-hull heights; voxel signed-distance grids);
+- local refinement of the best hypotheses by multi-object point-to-plane ICP (SciPy KD-trees, so
+  it runs where open3d is absent), each observed point pulling on the object nearest to it.
+
+The scoring is pluggable: any callable mapping poses (P, K, 4, 4) to log-likelihoods (P,);
+`RenderScorer` wraps `perception.likelihood.SceneLikelihood` (Warp, CPU or CUDA).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from domain.errors import ObservationError, PerceptionError
+from domain.types import CameraIntrinsics, ObjectEstimate, Pose, SceneEstimate
+from perception.frames import Frame
+from perception.plugin import PoseEstimator, Progress
+from perception.resampling import effective_sample_size, normalized_weights, systematic_resample
+from perception.support import SupportPlane, depth_points, fit_support_plane
+
+Scorer = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class FilterParams:
+    """Settings of the filter; the same defaults serve every frame.
+
+    resolution: the likelihood image's scale of the frame's (0.125 = 80x60 for 640x480);
+    sigma_*: diffusion at the first and last iteration, translation [m] and rotation [rad];
+    ess_*: the effective sample size kept by the annealed lambda_r, as a fraction of particles;
+    data_fraction: initial positions seeded from the depth (the rest uniform over the view);
+    resting_fraction: initial orientations resting on a box face (the rest uniform on SO(3));
+    reseed: the chance, decaying to 0 at half time, that a diffused object is drawn afresh;
+    penetration: tolerated sinking [m] into the table or another object;
+    refine_top: how many of the best distinct hypotheses ICP refines (0: none).
+    """
+
+    particles: int = 625
+    iterations: int = 400
+    resolution: float = 0.125
+    sigma_t0: float = 0.02
+    sigma_t1: float = 0.0015
+    sigma_r0: float = 0.5
+    sigma_r1: float = 0.02
+    ess_start: float = 0.5
+    ess_end: float = 0.1
+    data_fraction: float = 0.85
+    resting_fraction: float = 0.5
+    reseed: float = 0.1
+    foreground_height: float = 0.008
+    cluster_radius: float = 0.012
+    penetration: float = 0.006
+    constraints: bool = True
+    refine_top: int = 4
+    icp_iterations: int = 30
+    icp_max_distance: float = 0.02
+
+    def __post_init__(self) -> None:
+        if self.particles < 2 or self.iterations < 1:
+            raise ValueError(f"need at least 2 particles and 1 iteration, got {self.particles}, {self.iterations}")
+        if not 0 < self.resolution <= 1:
+            raise ValueError(f"resolution must be in (0, 1], got {self.resolution}")
+
+
+# --- rotations --------------------------------------------------------------------------------
+
+
+def exp_so3(w: np.ndarray) -> np.ndarray:
+    """Rotation matrices (N, 3, 3) of rotation vectors (N, 3) [rad] (Rodrigues)."""
+    w = np.asarray(w, dtype=np.float64).reshape(-1, 3)
+    th = np.linalg.norm(w, axis=1)
+    small = th < 1e-9
+    k = w / np.where(small, 1.0, th)[:, None]
+    K = np.zeros((len(w), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
+    s, c = np.sin(th)[:, None, None], (1 - np.cos(th))[:, None, None]
+    R = np.eye(3)[None] + s * K + c * (K @ K)
+    R[small] = np.eye(3)
+    return R
+
+
+def random_rotations(n: int, rng: np.random.Generator) -> np.ndarray:
+    """`n` rotations (n, 3, 3) uniform on SO(3) (normalised Gaussian quaternions)."""
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        axis=1,
+    )
+
+
+def rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
+    """Angles [rad] between rotations (..., 3, 3)."""
+    c = (np.einsum("...ij,...ij->...", Ra, Rb) - 1.0) / 2.0
+    return np.arccos(np.clip(c, -1.0, 1.0))
+
+
+def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation (3, 3) taking unit vector a to unit vector b."""
+    v = np.cross(a, b)
+    s, c = np.linalg.norm(v), float(a @ b)
+    if s < 1e-9:
+        if c > 0:
+            return np.eye(3)
+        perp = np.cross(a, [1.0, 0, 0]) if abs(a[0]) < 0.9 else np.cross(a, [0, 1.0, 0])
+        return exp_so3(perp / np.linalg.norm(perp) * np.pi)[0]
+    return exp_so3(v / s * np.arctan2(s, c))[0]
+
+
+# --- object shape priors ----------------------------------------------------------------------
+
+
+class ShapePrior:
+    """What the filter needs of one model beyond rendering: surface samples with normals, hull
+    vertices (exact lowest point), box-face axes (resting orientations), a signed-distance grid."""
+
+    def __init__(self, mesh, rng: np.random.Generator, n_samples: int = 1500, sdf_cells: int = 24) -> None:
+        import trimesh
+
+        pts, face = trimesh.sample.sample_surface(mesh, n_samples, seed=int(rng.integers(2**31)))
+        self.points = np.asarray(pts, dtype=np.float64)
+        self.normals = np.asarray(mesh.face_normals[face], dtype=np.float64)
+        self.hull = np.asarray(mesh.convex_hull.vertices, dtype=np.float64)
+        self.radius = float(np.linalg.norm(mesh.vertices, axis=1).max())
+        obb = mesh.bounding_box_oriented.primitive
+        R = np.asarray(obb.transform)[:3, :3]
+        self.face_axes = np.concatenate([R.T, -R.T])  # (6, 3) model-frame directions to point down
+        self.probe = self.points[rng.choice(len(self.points), min(200, len(self.points)), replace=False)]
+        self._sdf_grid(mesh, sdf_cells)
+
+    def _sdf_grid(self, mesh, cells: int) -> None:
+        from scipy.ndimage import distance_transform_edt
+
+        pitch = float(np.max(mesh.extents)) / cells
+        vox = mesh.voxelized(pitch).fill()
+        occ = np.pad(np.asarray(vox.matrix, dtype=bool), 2)
+        self.sdf_pitch = pitch
+        self.sdf_origin = np.asarray(vox.transform)[:3, 3] - 2 * pitch  # centre of voxel (0, 0, 0)
+        outside = distance_transform_edt(~occ) * pitch
+        inside = distance_transform_edt(occ) * pitch
+        self.sdf = np.where(occ, -inside + 0.5 * pitch, outside - 0.5 * pitch)
+
+    def signed_distance(self, points_model: np.ndarray) -> np.ndarray:
+        """Approximate signed distance [m] (< 0 inside) of model-frame points (..., 3)."""
+        idx = np.rint((points_model - self.sdf_origin) / self.sdf_pitch).astype(np.int64)
+        shape = np.array(self.sdf.shape)
+        inside = np.all((idx >= 0) & (idx < shape), axis=-1)
+        idx = np.clip(idx, 0, shape - 1)
+        d = self.sdf[idx[..., 0], idx[..., 1], idx[..., 2]]
+        return np.where(inside, d, self.sdf_pitch)
+
+
+# --- scorers ----------------------------------------------------------------------------------
+
+
+def downsample_depth(depth: np.ndarray, factor: float) -> tuple[np.ndarray, float]:
+    """Depth at about `factor` of the resolution, by the median of the valid readings of each block
+    (0 where a block has none), and the exact factor used (1 / integer block size)."""
+    step = max(1, int(round(1.0 / factor)))
+    h, w = depth.shape[0] // step * step, depth.shape[1] // step * step
+    blocks = np.asarray(depth[:h, :w], dtype=np.float32).reshape(h // step, step, w // step, step).transpose(0, 2, 1, 3)
+    blocks = blocks.reshape(h // step, w // step, -1)
+    b = np.where(blocks > 0, blocks, np.nan)
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            med = np.nanmedian(b, axis=2)
+    return np.nan_to_num(med, nan=0.0).astype(np.float32), 1.0 / step
+
+
+def scaled_intrinsics(k: CameraIntrinsics, step: int, height: int, width: int) -> CameraIntrinsics:
+    """The intrinsics of `step` x `step` pixel blocks (pixel centres consistent)."""
+    return CameraIntrinsics(k.fx / step, k.fy / step, (k.cx + 0.5) / step - 0.5, (k.cy + 0.5) / step - 0.5, width, height)
+
+
+class RenderScorer:
+    """Log-likelihoods from the Warp renderer (`SceneLikelihood`) at a reduced resolution."""
+
+    def __init__(self, models, names: Sequence[str], frame: Frame, plane: SupportPlane, max_particles: int,
+                 resolution: float, device: str = "cpu") -> None:
+        from perception.likelihood import SceneLikelihood
+
+        depth, f = downsample_depth(frame.depth, resolution)
+        step = int(round(1 / f))
+        self.intrinsics = scaled_intrinsics(frame.intrinsics, step, depth.shape[0], depth.shape[1])
+        self.depth = depth
+        self.likelihood = SceneLikelihood(models, list(names), self.intrinsics, max_particles, device=device,
+                                          T_camera_support=plane.T_camera_support.matrix)
+        self.likelihood.set_observation(depth, self._normals(depth))
+        self.max_particles = max_particles
+
+    def _normals(self, depth: np.ndarray) -> np.ndarray | None:
+        try:
+            from perception.observation import estimate_normals
+
+            return estimate_normals(depth, self.intrinsics, radius=0.015)
+        except ImportError:  # open3d absent: normals from depth gradients
+            return normals_from_depth(depth, self.intrinsics)
+
+    def __call__(self, T: np.ndarray) -> np.ndarray:
+        out = np.empty(len(T))
+        for s in range(0, len(T), self.max_particles):
+            out[s : s + self.max_particles] = self.likelihood.evaluate(T[s : s + self.max_particles]).log_weight
+        return out
+
+    def render(self, T: np.ndarray) -> np.ndarray:
+        return self.likelihood.render(T)[0]
+
+
+def normals_from_depth(depth: np.ndarray, k: CameraIntrinsics) -> np.ndarray:
+    """Unit normals (H, W, 3) facing the camera from central differences of the back-projection
+    (0 where a neighbour is missing); the NumPy stand-in for open3d's PCA normals."""
+    d = np.asarray(depth, dtype=np.float64)
+    v, u = np.mgrid[0 : d.shape[0], 0 : d.shape[1]]
+    P = np.stack([(u - k.cx) / k.fx * d, (v - k.cy) / k.fy * d, d], -1)
+    du = np.zeros_like(P)
+    dv = np.zeros_like(P)
+    du[:, 1:-1] = P[:, 2:] - P[:, :-2]
+    dv[1:-1] = P[2:] - P[:-2]
+    n = np.cross(du, dv)
+    norm = np.linalg.norm(n, axis=-1, keepdims=True)
+    ok = (norm[..., 0] > 0) & (d > 0)
+    ok[:, 1:-1] &= (d[:, 2:] > 0) & (d[:, :-2] > 0)
+    ok[1:-1] &= (d[2:] > 0) & (d[:-2] > 0)
+    n = np.where(ok[..., None], n / np.where(norm > 0, norm, 1), 0.0)
+    flip = np.einsum("...i,...i->...", n, P) > 0
+    n[flip] *= -1
+    return n.astype(np.float32)
+
+
+# --- the filter -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class FilterResult:
+    """The best scene (K, 4, 4) T_camera_object, its log-likelihood, the particle set and trace."""
+
+    T_camera_objects: np.ndarray
+    score: float
+    trace: tuple[float, ...]
+    particles: np.ndarray  # (P, K, 4, 4)
+    weights: np.ndarray  # (P,)
+    plane: SupportPlane
+    seconds: float
+
+
+class ParticleFilter:
+    """Scene particle filter over K objects of a frame. Build once per frame, then `run`."""
+
+    def __init__(self, meshes: dict, names: Sequence[str], frame: Frame, rng: np.random.Generator,
+                 params: FilterParams = FilterParams(), *, scorer: Scorer | None = None, device: str = "cpu",
+                 plane: SupportPlane | None = None) -> None:
+        self.names = tuple(names)
+        self.params = params
+        self.rng = rng
+        self.frame = frame
+        self.plane = plane if plane is not None else fit_support_plane(frame.depth, frame.intrinsics, rng)
+        self.priors = [ShapePrior(meshes[n], rng) for n in self.names]
+        self._foreground()
+        if scorer is None:
+            from perception.models import ModelLibrary
+
+            models = ModelLibrary.from_trimesh({n: meshes[n] for n in self.names})
+            scorer = RenderScorer(models, self.names, frame, self.plane, params.particles, params.resolution, device)
+        self.scorer = scorer
+
+    # -- observation-derived hypotheses --
+
+    def _foreground(self) -> None:
+        pts = depth_points(self.frame.depth, self.frame.intrinsics, stride=2)
+        h = self.plane.height(pts)
+        r_max = max(p.radius for p in self.priors)
+        fg = pts[(h > self.params.foreground_height) & (h < 4 * r_max + 0.1)]
+        if len(fg) < 10:
+            raise ObservationError("no points above the support plane: nothing to estimate the objects from")
+        # keep the clusters (connected at cluster_radius) that could hold an object
+        vox = np.unique(np.floor(fg / 0.005).astype(np.int64), axis=0, return_inverse=True)
+        cells = (vox[0] + 0.5) * 0.005
+        labels = _components(cells, self.params.cluster_radius)
+        counts = np.bincount(labels)
+        keep = counts[labels] >= 10
+        if not np.any(keep):
+            keep = np.ones(len(cells), bool)
+        self.fg_cells = cells[keep]
+        self.fg_labels = labels[keep]
+        self.cluster_centres = np.array([cells[labels == c].mean(axis=0) for c in np.unique(labels[keep])])
+        self.fg_points = fg
+
+    def propose(self, k: int, n: int) -> np.ndarray:
+        """`n` fresh poses (n, 4, 4) T_camera_object of object k, drawn from the initial proposal."""
+        p, prior, rng = self.params, self.priors[k], self.rng
+        pos = np.empty((n, 3))
+        data = rng.random(n) < p.data_fraction
+        nd = int(data.sum())
+        if nd:
+            use_centre = rng.random(nd) < 0.2
+            q = self.fg_cells[rng.integers(len(self.fg_cells), size=nd)]
+            q[use_centre] = self.cluster_centres[rng.integers(len(self.cluster_centres), size=int(use_centre.sum()))]
+            ray = q / np.linalg.norm(q, axis=1, keepdims=True)
+            push = rng.uniform(0.2, 0.8, size=nd) * prior.radius
+            push[use_centre] = 0.0
+            pos[data] = q + ray * push[:, None] + rng.normal(size=(nd, 3)) * 0.005
+        nu = n - nd
+        if nu:  # uniform over the camera's view, up to 30 cm above the plane
+            k_ = self.frame.intrinsics
+            u, v = rng.uniform(0, k_.width, nu), rng.uniform(0, k_.height, nu)
+            ray = np.stack([(u - k_.cx) / k_.fx, (v - k_.cy) / k_.fy, np.ones(nu)], 1)
+            t_plane = -self.plane.offset / (ray @ self.plane.normal)
+            t_plane = np.where(t_plane > 0, t_plane, 1.0)
+            h_ray = -(ray @ self.plane.normal)  # height lost per unit t
+            t_lo = np.maximum(0.2, t_plane - 0.3 / np.maximum(h_ray, 1e-3))
+            pos[~data] = ray * rng.uniform(t_lo, t_plane)[:, None]
+        R = random_rotations(n, rng)
+        rest = rng.random(n) < p.resting_fraction
+        nr = int(rest.sum())
+        if nr:
+            nrm = self.plane.normal
+            axes = prior.face_axes[rng.integers(6, size=nr)]
+            for i, (j, a) in enumerate(zip(np.nonzero(rest)[0], axes)):
+                R[j] = _align(a, -nrm)  # this model axis points into the table
+            R[rest] = exp_so3(nrm[None] * rng.uniform(0, 2 * np.pi, size=(nr, 1))) @ R[rest]
+            # drop onto the plane: lowest hull point at height 0
+            low = np.min(np.einsum("nij,hj->nhi", R[rest], prior.hull) @ nrm, axis=1)
+            h = self.plane.height(pos[rest])
+            pos[rest] = pos[rest] - (h + low)[:, None] * nrm
+        T = np.tile(np.eye(4), (n, 1, 1))
+        T[:, :3, :3] = R
+        T[:, :3, 3] = pos
+        return T
+
+    # -- constraints --
+
+    def violation(self, T: np.ndarray) -> np.ndarray:
+        """Worst penetration beyond tolerance [m] per particle (P,): into the table or between objects."""
+        P, K = T.shape[:2]
+        worst = np.zeros(P)
+        nrm = self.plane.normal
+        for k, prior in enumerate(self.priors):
+            hull = np.einsum("pij,hj->phi", T[:, k, :3, :3], prior.hull) + T[:, k, None, :3, 3]
+            worst = np.maximum(worst, -(hull @ nrm + self.plane.offset).min(axis=1))
+        for a in range(K):
+            for b in range(K):
+                if a == b:
+                    continue
+                ra, rb = self.priors[a].radius, self.priors[b].radius
+                near = np.linalg.norm(T[:, a, :3, 3] - T[:, b, :3, 3], axis=1) < ra + rb
+                if not np.any(near):
+                    continue
+                Ta, Tb = T[near, a], T[near, b]
+                pts = np.einsum("pij,mj->pmi", Tb[:, :3, :3], self.priors[b].probe) + Tb[:, None, :3, 3]
+                local = np.einsum("pji,pmj->pmi", Ta[:, :3, :3], pts - Ta[:, None, :3, 3])
+                depth = -self.priors[a].signed_distance(local).min(axis=1)
+                worst[near] = np.maximum(worst[near], depth)
+        return np.maximum(worst - self.params.penetration, 0.0)
+
+    def _constrained(self, T: np.ndarray, lw: np.ndarray) -> np.ndarray:
+        if not self.params.constraints:
+            return lw
+        bad = self.violation(T) > 0
+        if np.all(bad):
+            return lw - 1e6 * self.violation(T)
+        return np.where(bad, -np.inf, lw)
+
+    # -- the loop --
+
+    def initial_particles(self) -> np.ndarray:
+        P, K = self.params.particles, len(self.names)
+        T = np.empty((P, K, 4, 4))
+        for k in range(K):
+            T[:, k] = self.propose(k, P)
+        if self.params.constraints:  # redraw the objects of infeasible scenes a few times
+            for _ in range(5):
+                bad = self.violation(T) > 0
+                if not np.any(bad):
+                    break
+                for k in range(K):
+                    T[bad, k] = self.propose(k, int(bad.sum()))
+        return T
+
+    def _lambda(self, lw: np.ndarray, target: float) -> float:
+        """The annealed lambda_r: the largest scale (bisection in log space) with ESS >= target."""
+        finite = np.isfinite(lw)
+        if finite.sum() < 2:
+            return 1.0
+        spread = lw[finite].max() - lw[finite].min()
+        if spread <= 0:
+            return 1.0
+        lo, hi = -8.0, 8.0
+        for _ in range(30):
+            mid = 0.5 * (lo + hi)
+            ess = effective_sample_size(normalized_weights(lw * np.exp(mid) / spread)) / len(lw)
+            lo, hi = (mid, hi) if ess >= target else (lo, mid)
+        return float(np.exp(lo) / spread)
+
+    def run(self, progress: Progress | None = None) -> FilterResult:
+        t0 = time.perf_counter()
+        p, rng = self.params, self.rng
+        P, K, N = p.particles, len(self.names), p.iterations
+        T = self.initial_particles()
+        lw = self._constrained(T, self.scorer(T))
+        best_i = int(np.argmax(lw))
+        best_T, best_lw = T[best_i].copy(), float(lw[best_i])
+        trace = []
+        for it in range(N):
+            a = it / max(N - 1, 1)
+            sig_t = p.sigma_t0 * (p.sigma_t1 / p.sigma_t0) ** a
+            sig_r = p.sigma_r0 * (p.sigma_r1 / p.sigma_r0) ** a
+            k = it % K
+            Tn = T.copy()
+            Tn[:, k, :3, :3] = exp_so3(rng.normal(size=(P, 3)) * sig_r) @ T[:, k, :3, :3]
+            Tn[:, k, :3, 3] += rng.normal(size=(P, 3)) * sig_t
+            fresh = rng.random(P) < p.reseed * max(0.0, 1.0 - 2 * a)
+            fresh[0] = False
+            if np.any(fresh):
+                Tn[fresh, k] = self.propose(k, int(fresh.sum()))
+            Tn[0] = best_T  # elitism: the best scene so far survives unchanged
+            lwn = self._constrained(Tn, self.scorer(Tn))
+            i = int(np.argmax(lwn))
+            if lwn[i] > best_lw:
+                best_T, best_lw = Tn[i].copy(), float(lwn[i])
+            target = p.ess_start * (p.ess_end / p.ess_start) ** a
+            lam = self._lambda(lwn, target)
+            w = normalized_weights(lam * lwn)
+            idx = systematic_resample(w, rng)
+            T, lw = Tn[idx], lwn[idx]
+            trace.append(best_lw)
+            if progress is not None:
+                progress(it + 1, N, best_lw)
+        weights = normalized_weights(self._lambda(lw, p.ess_end) * lw)
+        if p.refine_top > 0:
+            best_T, best_lw = self._refine(T, lw, best_T, best_lw)
+            trace.append(best_lw)
+        return FilterResult(best_T, best_lw, tuple(trace), T, weights, self.plane, time.perf_counter() - t0)
+
+    # -- refinement --
+
+    def _refine(self, T: np.ndarray, lw: np.ndarray, best_T: np.ndarray, best_lw: float):
+        cands = [best_T]
+        for i in np.argsort(-lw):
+            if len(cands) >= self.params.refine_top:
+                break
+            if not np.isfinite(lw[i]):
+                break
+            d = min(np.max(np.linalg.norm(T[i, :, :3, 3] - c[:, :3, 3], axis=1)) for c in cands)
+            if d > 0.01:
+                cands.append(T[i])
+        refined = np.stack([self.icp(c) for c in cands] + cands)
+        scores = self._constrained(refined, self.scorer(refined))
+        j = int(np.argmax(scores))
+        if scores[j] >= best_lw or j < len(cands):
+            return refined[j].copy(), float(scores[j])
+        return best_T, best_lw
+
+    def icp(self, T: np.ndarray, iterations: int | None = None) -> np.ndarray:
+        """Multi-object point-to-plane ICP of a scene T (K, 4, 4) to the observed points above the
+        plane: each observed point pulls on the nearest visible model point of any object."""
+        p = self.params
+        T = np.array(T, dtype=np.float64)
+        K = len(self.priors)
+        obs = self.fg_points
+        centres = T[:, :3, 3]
+        near = np.min(np.linalg.norm(obs[:, None] - centres[None], axis=2) - [q.radius for q in self.priors], axis=1)
+        obs = obs[near < p.icp_max_distance]
+        if len(obs) < 10:
+            return T
+        n_it = p.icp_iterations if iterations is None else iterations
+        for it in range(n_it):
+            dmax = p.icp_max_distance * (0.25 / 1.0) ** (it / max(n_it - 1, 1))
+            pts, nrms, owner = [], [], []
+            for k, prior in enumerate(self.priors):
+                R, t = T[k, :3, :3], T[k, :3, 3]
+                x = prior.points @ R.T + t
+                n = prior.normals @ R.T
+                vis = np.einsum("ij,ij->i", n, x) < 0
+                pts.append(x[vis]), nrms.append(n[vis]), owner.append(np.full(int(vis.sum()), k))
+            X, Nn, O = np.concatenate(pts), np.concatenate(nrms), np.concatenate(owner)
+            if len(X) == 0:
+                break
+            dist, j = cKDTree(X).query(obs, k=1, distance_upper_bound=dmax)
+            ok = np.isfinite(dist)
+            for k in range(K):
+                sel = ok & (O[np.minimum(j, len(X) - 1)] == k)
+                if sel.sum() < 12:
+                    continue
+                src, nn, dst = X[j[sel]], Nn[j[sel]], obs[sel]
+                c = T[k, :3, 3]
+                A = np.concatenate([np.cross(src - c, nn), nn], axis=1)
+                b = -np.einsum("ij,ij->i", src - dst, nn)
+                H = A.T @ A + 1e-6 * len(A) * np.eye(6)
+                x = np.linalg.solve(H, A.T @ b)
+                dR = exp_so3(x[:3])[0]
+                T[k, :3, :3] = dR @ T[k, :3, :3]
+                T[k, :3, 3] = c + x[3:]
+        return T
+
+
+def _components(points: np.ndarray, radius: float) -> np.ndarray:
+    """Labels (N,) of the connected components of points (N, 3) linked within `radius` [m]."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    pairs = cKDTree(points).query_pairs(radius, output_type="ndarray")
+    n = len(points)
+    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n)) if len(pairs) else coo_matrix((n, n))
+    return connected_components(g, directed=False)[1]
+
+
+def spread(particles: np.ndarray, weights: np.ndarray, T_best: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per object (K,): the weighted position standard deviation [m] and mean rotation angle to the
+    estimate [rad] over the particle set (P, K, 4, 4)."""
+    w = weights / weights.sum()
+    pos = particles[:, :, :3, 3]
+    mean = np.einsum("p,pki->ki", w, pos)
+    sd = np.sqrt(np.einsum("p,pk->k", w, np.sum((pos - mean) ** 2, axis=2)))
+    ang = np.einsum("p,pk->k", w, rotation_angle(particles[:, :, :3, :3], T_best[None, :, :3, :3]))
+    return sd, ang
+
+
+class ParticleFilterEstimator(PoseEstimator):
+    """The default perception plugin: the scene particle filter (options: FilterParams fields,
+    `device`, and `scorer` for a custom scoring callable)."""
+
+    name = "particle-filter"
+
+    def __init__(self, *, device: str = "cpu", scorer: Scorer | None = None, **options) -> None:
+        fields = set(FilterParams.__dataclass_fields__)
+        unknown = set(options) - fields
+        if unknown:
+            from domain.errors import UnknownChoiceError, choices_message
+
+            raise UnknownChoiceError(choices_message("particle-filter option", sorted(unknown)[0], sorted(fields)))
+        self.params = FilterParams(**{k: v for k, v in options.items() if v is not None})
+        self.device = device
+        self.scorer = scorer
+        self.last_result: FilterResult | None = None
+
+    def _estimate(self, frame, names, rng, progress):
+        from perception.frames import load_meshes
+
+        meshes = load_meshes(frame, names)
+        pf = ParticleFilter(meshes, names, frame, rng, self.params, scorer=self.scorer, device=self.device)
+        res = pf.run(progress)
+        if not np.isfinite(res.score):
+            raise PerceptionError("the particle filter found no feasible scene")
+        self.last_result = res
+        self.last_filter = pf
+        T_wc = frame.T_world_camera if frame.T_world_camera is not None else res.plane.T_camera_support.inverse()
+        sd, ang = spread(res.particles, res.weights, res.T_camera_objects)
+        objs = []
+        for k, n in enumerate(names):
+            T_co = Pose(res.T_camera_objects[k])
+            objs.append(ObjectEstimate(n, T_co, T_wc @ T_co, float(sd[k]), float(ang[k])))
+        return SceneEstimate(tuple(objs), T_wc, float(res.score), res.trace, self.name)
