@@ -66,3 +66,32 @@ def estimate_normals(
     out = np.zeros(points.shape, dtype=np.float32)
     out[valid] = n
     return out
+
+
+def image_normals(depth: np.ndarray, intrinsics: CameraIntrinsics, *, max_jump: float = 0.01) -> np.ndarray:
+    """Unit normals (H, W, 3) float32 from neighbouring pixels alone (NumPy, no open3d).
+
+    The cross product of the central differences of the back-projected points along the rows and
+    the columns, turned towards the camera. A pixel whose four neighbours are not all valid or
+    jump by more than `max_jump` [m] in depth (an edge) gets a zero normal. Cruder than
+    `estimate_normals` (noisier: a 3x3 support), but it runs where open3d is absent.
+    """
+    d = clean_depth(depth, intrinsics)
+    pts = pixel_rays(intrinsics) * d[..., None]
+    out = np.zeros_like(pts)
+    c = d[1:-1, 1:-1]
+    l, r, u, dn = d[1:-1, :-2], d[1:-1, 2:], d[:-2, 1:-1], d[2:, 1:-1]
+    ok = (c > 0) & (l > 0) & (r > 0) & (u > 0) & (dn > 0)
+    ok &= (np.abs(r - l) < 2 * max_jump) & (np.abs(dn - u) < 2 * max_jump)
+    ok &= (np.abs(r - c) < max_jump) & (np.abs(l - c) < max_jump) & (np.abs(u - c) < max_jump) & (np.abs(dn - c) < max_jump)
+    du = pts[1:-1, 2:] - pts[1:-1, :-2]
+    dv = pts[2:, 1:-1] - pts[:-2, 1:-1]
+    n = np.cross(du, dv).astype(np.float64)
+    norm = np.linalg.norm(n, axis=-1)
+    ok &= norm > 0
+    n[ok] /= norm[ok, None]
+    flip = np.einsum("...i,...i", n, pts[1:-1, 1:-1]) > 0
+    n[flip] *= -1.0
+    n[~ok] = 0.0
+    out[1:-1, 1:-1] = n
+    return out.astype(np.float32)
