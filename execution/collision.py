@@ -341,6 +341,81 @@ class CollisionChecker:
                         return hits
         return hits
 
+    # --- batched checks (many states at once: edges and dense re-checks) --------------------
+
+    def _build_batch_fk(self) -> None:
+        """The kinematic tree as arrays for NumPy forward kinematics over a batch of states."""
+        pin, model = self._pin, self.fetch.model
+        data = model.createData()
+        pin.computeJointJacobians(model, data, np.zeros(model.nq))
+        self._tree = []
+        for j in range(1, model.njoints):
+            S = pin.getJointJacobian(model, data, j, pin.LOCAL)[:, model.joints[j].idx_v]
+            prismatic = bool(np.linalg.norm(S[:3]) > 0.5)
+            axis = np.array(S[:3] if prismatic else S[3:])
+            self._tree.append((j, int(model.parents[j]), np.array(model.jointPlacements[j].homogeneous),
+                               prismatic, axis, int(model.joints[j].idx_q)))
+
+    def batch_placements(self, Q_arm: np.ndarray) -> np.ndarray:
+        """T_base_shape (B, G, 4, 4) of every robot shape (held objects last) for states (B, 8).
+
+        NumPy forward kinematics over the batch; it matches Pinocchio's (see the tests)."""
+        if not hasattr(self, "_tree"):
+            self._build_batch_fk()
+        Q_arm = np.atleast_2d(np.asarray(Q_arm, dtype=float))
+        B = Q_arm.shape[0]
+        Q = np.tile(self.q_rest, (B, 1))
+        Q[:, self.fetch.arm_idx] = Q_arm
+        oMi = {0: np.broadcast_to(np.eye(4), (B, 4, 4))}
+        for j, parent, M, prismatic, axis, iq in self._tree:
+            q = Q[:, iq]
+            X = np.zeros((B, 4, 4))
+            X[:, 3, 3] = 1.0
+            if prismatic:
+                X[:, :3, :3] = np.eye(3)
+                X[:, :3, 3] = q[:, None] * axis
+            else:
+                K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+                X[:, :3, :3] = np.eye(3) + np.sin(q)[:, None, None] * K + (1 - np.cos(q))[:, None, None] * (K @ K)
+            oMi[j] = oMi[parent] @ M @ X
+        joints = np.stack([oMi[s.joint] for s in self._shapes], axis=1)  # (B, G, 4, 4)
+        return joints @ np.array([s.T_joint_shape for s in self._shapes])[None]
+
+    def first_colliding(self, Q_arm: np.ndarray) -> int:
+        """The index of the first of states (B, 8) in collision, or -1 when none is (limits are
+        not checked here)."""
+        fcl, req, shapes, env = self._fcl, self._request, self._shapes, self._env
+        T = self.batch_placements(Q_arm)
+        C = T[:, :, :3, 3]
+        r = self._radii
+        events = []
+        if len(env):
+            nearest = np.clip(C[:, :, None, :], self._lo[None, None], self._hi[None, None])
+            close = np.sum((nearest - C[:, :, None, :]) ** 2, axis=3) <= (r[None, :, None]) ** 2
+            close &= ~self._env_allowed[None]
+            b, i, j = np.nonzero(close)
+            events.append(np.stack([b, i, j, np.zeros_like(b)], axis=1))
+        if len(self._pi):
+            d2 = np.sum((C[:, self._pi] - C[:, self._pj]) ** 2, axis=2)
+            b, k = np.nonzero(d2 <= (r[self._pi] + r[self._pj])[None] ** 2)
+            events.append(np.stack([b, self._pi[k], self._pj[k], np.ones_like(b)], axis=1))
+        if not events:
+            return -1
+        ev = np.concatenate(events)
+        ev = ev[np.argsort(ev[:, 0], kind="stable")]
+        current, placed = -1, set()
+        for b, i, j, is_self in ev.tolist():
+            if b != current:
+                current, placed = b, set()
+            for k in ((i, j) if is_self else (i,)):
+                if k not in placed:
+                    shapes[k].obj.setTransform(_fcl_transform(T[b, k]))
+                    placed.add(k)
+            other = shapes[j].obj if is_self else env[j].obj
+            if fcl.collide(shapes[i].obj, other, req, fcl.CollisionResult()):
+                return int(b)
+        return -1
+
     def in_collision(self, q_arm) -> bool:
         """Whether arm_with_torso configuration `q_arm` (8,) touches itself, the scene or a held object."""
         return bool(self._colliding(q_arm, first_only=True))
@@ -353,3 +428,15 @@ class CollisionChecker:
         """Within the joint limits and collision-free."""
         q_arm = np.asarray(q_arm, dtype=float)
         return self.fetch.within_limits(q_arm) and not self._colliding(q_arm, first_only=True)
+
+    def all_valid(self, Q_arm: np.ndarray, chunk: int = 256) -> int:
+        """The index of the first of states (B, 8) outside the limits or in collision, -1 if none."""
+        Q_arm = np.atleast_2d(np.asarray(Q_arm, dtype=float))
+        lo, hi = self.fetch.lower - 1e-9, self.fetch.upper + 1e-9
+        bad = np.nonzero(np.any((Q_arm < lo) | (Q_arm > hi), axis=1))[0]
+        stop = int(bad[0]) if bad.size else Q_arm.shape[0]
+        for start in range(0, stop, chunk):
+            k = self.first_colliding(Q_arm[start:min(stop, start + chunk)])
+            if k >= 0:
+                return start + k
+        return stop if stop < Q_arm.shape[0] else -1

@@ -1,0 +1,281 @@
+"""Collision-free arm_with_torso motions: OMPL joint-space planning and straight Cartesian moves.
+
+Every path is re-validated densely before it is returned — joint limits and collisions at states
+no more than 1 degree of any joint and 1 cm of travel of any robot point (the held object included)
+apart — and then time-parameterised (`execution.timing`). A path that fails the re-check is never
+returned: the planner tries again with a finer OMPL check resolution, and raises MotionError when
+its time is up.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from domain.errors import MotionError, PlanningTimeoutError, UnknownChoiceError, choices_message
+from domain.types import JointTrajectory, Pose
+from execution.collision import CollisionChecker
+from execution.fetch import GRIPPER_FRAME
+from execution.kinematics import Kinematics
+from execution.timing import time_parameterize
+
+DEFAULT_PLANNER = "RRTConnect"
+MAX_JOINT_STEP = math.radians(1.0)  # [rad] dense re-check spacing in joint space
+MAX_POINT_STEP = 0.01  # [m] dense re-check spacing of any robot point's travel
+
+
+def planner_names() -> tuple[str, ...]:
+    """The OMPL geometric planners that can be chosen by name."""
+    from ompl import base as ob
+    from ompl import geometric as og
+
+    return tuple(
+        sorted(n for n in dir(og) if isinstance(getattr(og, n), type) and issubclass(getattr(og, n), ob.Planner))
+    )
+
+
+def _planner_class(name: str):
+    from ompl import geometric as og
+
+    names = planner_names()
+    if name not in names:
+        raise UnknownChoiceError(choices_message("motion planner", name, names))
+    return getattr(og, name)
+
+
+def _motion_validator_class():
+    from ompl import base as ob
+
+    class BatchMotionValidator(ob.MotionValidator):
+        """Checks a whole OMPL edge with one batched collision query (states `step` [rad] apart,
+        the end included, the start assumed valid as OMPL does)."""
+
+        def __init__(self, si, checker: CollisionChecker, n: int, step: float) -> None:
+            super().__init__(si)
+            self._checker, self._n, self._step = checker, n, step
+
+        def checkMotion(self, s1, s2, *_):
+            n = self._n
+            a = np.array([s1[i] for i in range(n)])
+            b = np.array([s2[i] for i in range(n)])
+            k = max(1, math.ceil(float(np.linalg.norm(b - a)) / self._step))
+            states = a + (np.arange(1, k + 1)[:, None] / k) * (b - a)
+            return self._checker.first_colliding(states) < 0
+
+    return BatchMotionValidator
+
+
+def _BatchMotionValidator(si, checker, n, step):
+    return _motion_validator_class()(si, checker, n, step)
+
+
+class MotionPlanner:
+    """Plans arm_with_torso (8,) motions for one `CollisionChecker` world (which may change between
+    calls: attach, detach, add objects)."""
+
+    def __init__(self, checker: CollisionChecker, kinematics: Kinematics | None = None) -> None:
+        self.checker = checker
+        self.fetch = checker.fetch
+        self.kinematics = kinematics or Kinematics(self.fetch, checker.q_rest)
+
+    # --- dense re-validation -----------------------------------------------------------------
+
+    def lever_arms(self) -> np.ndarray:
+        """(8,) an upper bound on how far any robot point moves per unit of each joint [m/rad, m/m]:
+        the chain length from the joint to the wrist plus the reach of what the wrist carries."""
+        model = self.fetch.model
+        wrist = model.frames[self.fetch.frame_id(GRIPPER_FRAME)].parentJoint
+        carried = max(
+            np.linalg.norm(s.T_joint_shape[:3, 3]) + s.radius for s in self.checker._shapes if s.joint == wrist
+        )
+        ids = [model.getJointId(n) for n in self.fetch.joint_names]
+        arms = np.empty(len(ids))
+        for k, jid in enumerate(ids):
+            if model.joints[jid].shortname().startswith("JointModelP"):
+                arms[k] = 1.0
+                continue
+            reach, j = carried, wrist
+            while j != jid:
+                reach += np.linalg.norm(model.jointPlacements[j].translation)
+                j = model.parents[j]
+            arms[k] = reach
+        return arms
+
+    def dense_states(self, path: np.ndarray) -> np.ndarray:
+        """The path (N, 8) subdivided so consecutive states are at most 1 degree of any joint and
+        1 cm of any robot point's travel apart."""
+        path = np.asarray(path, dtype=float)
+        arms = self.lever_arms()
+        out = [path[:1]]
+        for q0, q1 in zip(path[:-1], path[1:]):
+            d = np.abs(q1 - q0)
+            n = max(1, math.ceil(max(np.max(d) / MAX_JOINT_STEP, float(d @ arms) / MAX_POINT_STEP)))
+            s = np.arange(1, n + 1)[:, None] / n
+            out.append(q0 + s * (q1 - q0))
+        return np.concatenate(out)
+
+    def validate(self, path: np.ndarray) -> None:
+        """Raise MotionError unless every dense state of `path` (N, 8) is in limits and collision-free."""
+        dense = self.dense_states(path)
+        k = self.checker.all_valid(dense)
+        if k >= 0:
+            q = dense[k]
+            if not self.fetch.within_limits(q):
+                raise MotionError(f"path leaves the joint limits at {np.round(q, 3).tolist()}")
+            hits = self.checker.colliding_pairs(q) or [("?", "?")]
+            raise MotionError(f"path collides ({hits[0][0]} with {hits[0][1]}) at {np.round(q, 3).tolist()}")
+
+    def _check_endpoint(self, q: np.ndarray, what: str) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        if q.shape != (len(self.fetch.joint_names),):
+            raise MotionError(f"{what} must be an arm_with_torso 8-vector, got shape {q.shape}")
+        if not self.fetch.within_limits(q):
+            raise MotionError(f"{what} is outside the joint limits: {np.round(q, 3).tolist()}")
+        hits = self.checker.colliding_pairs(q)
+        if hits:
+            raise MotionError(f"{what} is in collision: " + ", ".join(f"{a}-{b}" for a, b in hits))
+        return q
+
+    def _trajectory(self, path: np.ndarray) -> JointTrajectory:
+        return time_parameterize(path, self.fetch.joint_names, self.fetch.velocity, self.fetch.acceleration)
+
+    # --- joint-space planning ----------------------------------------------------------------
+
+    def plan(
+        self,
+        q_start: np.ndarray,
+        q_goal: np.ndarray,
+        planner: str = DEFAULT_PLANNER,
+        time_limit: float = 1.0,
+        simplify: bool = True,
+        resolution: float = 0.004,
+        simplify_time: float = 0.02,
+        max_range: float | None = None,
+    ) -> JointTrajectory:
+        """A collision-free timed motion from `q_start` to `q_goal` (8,) with the named OMPL planner.
+
+        `time_limit` [s] bounds the whole call; `resolution` is OMPL's state-check spacing as a
+        fraction of the space's extent (halved on each retry after a failed dense re-check).
+        Raises MotionError for an invalid start or goal or a path that keeps failing the re-check,
+        PlanningTimeoutError when the planner finds nothing in time.
+        """
+        from ompl import base as ob
+        from ompl import util as ou
+
+        deadline = time.perf_counter() + time_limit
+        cls = _planner_class(planner)
+        q_start = self._check_endpoint(q_start, "start configuration")
+        q_goal = self._check_endpoint(q_goal, "goal configuration")
+        ou.setLogLevel(ou.LOG_WARN)
+        n = len(q_start)
+        # the straight line is tried first: most short moves need no search
+        try:
+            self.validate(np.array([q_start, q_goal]))
+            return self._trajectory(np.array([q_start, q_goal]))
+        except MotionError:
+            pass
+        last_error = None
+        while True:
+            remaining = deadline - time.perf_counter()
+            if remaining <= 0:
+                break
+            space = ob.RealVectorStateSpace(n)
+            bounds = ob.RealVectorBounds(n)
+            for i in range(n):
+                bounds.setLow(i, float(self.fetch.lower[i]))
+                bounds.setHigh(i, float(self.fetch.upper[i]))
+            space.setBounds(bounds)
+            from ompl import geometric as og
+
+            ss = og.SimpleSetup(space)
+            checker = self.checker
+            # OMPL keeps its states inside the bounds (the joint limits): collisions only
+            ss.setStateValidityChecker(lambda s: not checker.in_collision([s[i] for i in range(n)]))
+            si = ss.getSpaceInformation()
+            si.setStateValidityCheckingResolution(resolution)
+            si.setMotionValidator(_BatchMotionValidator(si, checker, n, resolution * space.getMaximumExtent()))
+            engine = cls(si)
+            if max_range is not None and hasattr(engine, "setRange"):
+                engine.setRange(max_range)
+            ss.setPlanner(engine)
+            start, goal = space.allocState(), space.allocState()
+            for i in range(n):
+                start[i], goal[i] = float(q_start[i]), float(q_goal[i])
+            ss.setStartAndGoalStates(start, goal)
+            ss.solve(remaining)
+            if not ss.haveExactSolutionPath():
+                raise PlanningTimeoutError(f"{planner} found no motion within {time_limit:.3g} s")
+            if simplify:
+                ss.simplifySolution(max(1e-3, min(simplify_time, 0.5 * (deadline - time.perf_counter()))))
+            p = ss.getSolutionPath()
+            path = np.array([[p.getState(k)[i] for i in range(n)] for k in range(p.getStateCount())])
+            path[0], path[-1] = q_start, q_goal
+            try:
+                self.validate(path)
+                return self._trajectory(path)
+            except MotionError as exc:
+                last_error = exc
+                resolution *= 0.5
+        if last_error is not None:
+            raise MotionError(f"no path passed the dense re-check within {time_limit:.3g} s: {last_error}")
+        raise PlanningTimeoutError(f"{planner} found no motion within {time_limit:.3g} s")
+
+    def plan_to_pose(
+        self,
+        q_start: np.ndarray,
+        T_base_goal: Pose,
+        rng: np.random.Generator,
+        planner: str = DEFAULT_PLANNER,
+        time_limit: float = 1.0,
+        frame: str = GRIPPER_FRAME,
+    ) -> JointTrajectory:
+        """Plan to a collision-free IK solution for `frame` at `T_base_goal` (seeded restarts from `rng`)."""
+        q_goal = self.kinematics.solve_ik(T_base_goal, rng, q_seed=q_start, frame=frame, accept=self.checker.is_valid)
+        return self.plan(q_start, q_goal, planner=planner, time_limit=time_limit)
+
+    # --- straight Cartesian moves ------------------------------------------------------------
+
+    def cartesian_path(
+        self,
+        q_start: np.ndarray,
+        T_base_goal: Pose,
+        step: float = 0.005,
+        max_joint_jump: float = 0.2,
+        frame: str = GRIPPER_FRAME,
+    ) -> JointTrajectory:
+        """Move `frame` along the straight line (orientation slerped) from its pose at `q_start`
+        (8,) to `T_base_goal`, in IK steps of at most `step` [m] and 1 degree of rotation.
+
+        Raises MotionError when an IK step fails, a joint jumps more than `max_joint_jump` [rad]
+        in one step (a branch flip), or the path fails the dense re-check.
+        """
+        import pinocchio as pin
+
+        kin = self.kinematics
+        q = self._check_endpoint(q_start, "start configuration")
+        T0 = kin.forward(q, frame).matrix
+        T1 = np.asarray(T_base_goal.matrix, dtype=float)
+        rot_log = pin.log3(T0[:3, :3].T @ T1[:3, :3])
+        dist = float(np.linalg.norm(T1[:3, 3] - T0[:3, 3]))
+        n = max(1, math.ceil(max(dist / step, np.linalg.norm(rot_log) / math.radians(1.0))))
+        no_restarts = np.random.default_rng(0)  # unused: restarts=0 keeps IK on the seeded branch
+        path = [q]
+        for k in range(1, n + 1):
+            s = k / n
+            T = np.eye(4)
+            T[:3, :3] = T0[:3, :3] @ pin.exp3(s * rot_log)
+            T[:3, 3] = (1 - s) * T0[:3, 3] + s * T1[:3, 3]
+            try:
+                q_next = kin.solve_ik(Pose(T), no_restarts, q_seed=q, frame=frame, restarts=0, max_iterations=50)
+            except MotionError as exc:
+                raise MotionError(f"Cartesian path stops at {100 * (k - 1) / n:.0f} %: {exc}") from exc
+            jump = float(np.max(np.abs(q_next - q)))
+            if jump > max_joint_jump:
+                raise MotionError(f"Cartesian path jumps {jump:.3f} rad in one step at {100 * s:.0f} %")
+            path.append(q_next)
+            q = q_next
+        path = np.array(path)
+        self.validate(path)
+        return self._trajectory(path)
