@@ -236,13 +236,15 @@ def background_terms(
     mode: int,
     inv_tau_d: float,
     inv_tau_n: float,
+    stride: int,
     terms: wp.array2d(dtype=wp.vec2),
 ):
     """Per pixel, the terms of the static scene alone (the support, no object): every pixel that no
-    object covers scores this, the same for all particles, so it is summed once per observation."""
+    object covers scores this, the same for all particles, so it is summed once per observation.
+    Only the pixels on the scoring grid (u and v multiples of `stride`) count."""
     v, u = wp.tid()
     D = obs_depth[v, u]
-    if D <= 0.0:
+    if D <= 0.0 or u % stride != 0 or v % stride != 0:
         terms[v, u] = wp.vec2(0.0, 0.0)
         return
     d = pixel_dir(u, v, fx, fy, cx, cy)
@@ -274,24 +276,28 @@ def score_roi(
     mode: int,
     inv_tau_d: float,
     inv_tau_n: float,
+    stride: int,
     threads: int,
     acc: wp.array2d(dtype=wp.float64),
 ):
     """Fused render-and-score over each particle's region of interest, no image written.
 
-    Thread (p, j) walks the observed pixels j, j + threads, ... of particle p's ROI box and adds
+    Thread (p, j) walks the observed grid pixels j, j + threads, ... of particle p's ROI box
+    (every `stride`-th column and row; stride 1 = every pixel) and adds
     (terms - background terms): outside the box the particle renders the static scene only, so
     the full sum is the background total (host side) plus this correction."""
     p, j = wp.tid()
     r = roi[p]
-    w = r[2] - r[0]
-    n = w * (r[3] - r[1])
+    g0 = (r[0] + stride - 1) / stride  # the scoring-grid columns and rows inside the box
+    h0 = (r[1] + stride - 1) / stride
+    w = (r[2] + stride - 1) / stride - g0
+    n = w * ((r[3] + stride - 1) / stride - h0)
     s1 = wp.float64(0.0)  # float64: the sum is a small correction to a large background total
     s2 = wp.float64(0.0)
     i = int(j)
     while i < n:
-        u = r[0] + i % w
-        v = r[1] + i / w
+        u = (g0 + i % w) * stride
+        v = (h0 + i / w) * stride
         D = obs_depth[v, u]
         if D > 0.0:
             d = pixel_dir(u, v, fx, fy, cx, cy)
@@ -325,11 +331,15 @@ def score_naive(
     mode: int,
     inv_tau_d: float,
     inv_tau_n: float,
+    stride: int,
     acc: wp.array2d(dtype=wp.float64),
 ):
     """The naive reference: one thread per (particle, pixel), every pixel cast against every object's
-    BVH and the support, its full terms added to the particle's sums with atomics."""
-    p, v, u = wp.tid()
+    BVH and the support, its full terms added to the particle's sums with atomics. Launched over
+    the scoring grid: thread (p, gv, gu) is pixel (gu * stride, gv * stride)."""
+    p, gv, gu = wp.tid()
+    u = gu * stride
+    v = gv * stride
     d = pixel_dir(u, v, fx, fy, cx, cy)
     h = cast_scene(p, u, v, d, mesh_ids, R_object_camera, origin_object, boxes, 0, plane, extent, has_plane)
     D = obs_depth[v, u]

@@ -16,6 +16,10 @@ union of its objects' projected bounding spheres) and fuses render and score, so
 written: everything outside renders the static support alone, whose terms are summed once per
 observation. Strategy "naive" casts every pixel against every object (the reference it is
 benchmarked against). On CUDA the iteration is captured in a CUDA graph per particle count.
+
+`pixel_stride` s > 1 scores only the pixels whose u and v are multiples of s (a coarse grid of the
+full-resolution observation, s^2 times fewer rays; the sums then run over that grid only, about
+1/s^2 of the full ones): the coarse levels of a coarse-to-fine filter.
 """
 
 from __future__ import annotations
@@ -95,11 +99,15 @@ class SceneLikelihood:
         strategy: str = "roi",
         threads_per_particle: int | None = None,
         use_graph: bool = True,
+        pixel_stride: int = 1,
     ) -> None:
         if strategy not in STRATEGIES:
             raise UnknownChoiceError(choices_message("likelihood strategy", strategy, STRATEGIES))
+        if pixel_stride < 1:
+            raise ValueError(f"pixel_stride must be at least 1, got {pixel_stride}")
         self.params = params
         self.strategy = strategy
+        self.pixel_stride = int(pixel_stride)
         self.renderer = SceneRenderer(
             models, object_names, intrinsics, max_particles, device=device,
             T_camera_support=T_camera_support, support_half_extents=support_half_extents,
@@ -127,7 +135,7 @@ class SceneLikelihood:
     @property
     def _score_consts(self) -> list:
         p = self.params
-        return [int(self._mode), float(1.0 / p.tau_depth), float(1.0 / p.tau_normal)]
+        return [int(self._mode), float(1.0 / p.tau_depth), float(1.0 / p.tau_normal), self.pixel_stride]
 
     def set_observation(self, depth: np.ndarray, normals: np.ndarray | None = None) -> None:
         """Depth (H, W) [m] (0/NaN = no reading) and normals (H, W, 3) in the camera frame.
@@ -177,7 +185,7 @@ class SceneLikelihood:
         else:
             wp.launch(
                 kernels.score_naive,
-                dim=(P, k.height, k.width),
+                dim=(P, -(-k.height // self.pixel_stride), -(-k.width // self.pixel_stride)),
                 inputs=[r.mesh_ids, r.R_object_camera, r.origin_object, r.boxes, r.plane, r.extent, r.has_plane,
                         *r.camera_args, self._obs_depth, self._obs_normals, *self._score_consts],
                 outputs=[self._acc],

@@ -154,3 +154,28 @@ def test_bad_inputs(library) -> None:
 def test_default_params_are_the_documented_ones() -> None:
     p = LikelihoodParams()
     assert p.mode == "robust" and p.lambda_1 + p.lambda_2 == 1.0 and p.tau_normal == pytest.approx(math.pi / 4)
+
+
+@pytest.mark.parametrize("stride", [2, 3])
+def test_pixel_stride_scores_the_grid_only(library, meshes, stride) -> None:
+    rng = np.random.default_rng(20 + stride)
+    names = list(library.names)
+    Ts = support_frame()
+    T_true = random_particles(rng, 1, len(names))
+    obs_d, obs_n = observation_of(rng, [meshes[n] for n in names], T_true, Ts)
+    params = LikelihoodParams(mode="robust")
+    T = particles_around(rng, T_true, 6)
+    roi = SceneLikelihood(library, names, INTRINSICS, 6, T_camera_support=Ts, params=params, pixel_stride=stride)
+    naive = SceneLikelihood(library, names, INTRINSICS, 6, T_camera_support=Ts, params=params, pixel_stride=stride,
+                            strategy="naive")
+    for lik in (roi, naive):
+        lik.set_observation(obs_d, obs_n)
+    a, b = roi.evaluate(T), naive.evaluate(T)
+    own_d, own_n = roi.render(T)
+    grid = np.zeros(obs_d.shape, bool)
+    grid[::stride, ::stride] = True
+    e1, e2 = reference_likelihood(np.where(grid, obs_d, 0.0), obs_n, own_d, own_n, params)
+    np.testing.assert_allclose(a.d1, e1, rtol=2e-5)
+    np.testing.assert_allclose(a.d2, e2, rtol=2e-5)
+    np.testing.assert_allclose(b.d1, e1, rtol=2e-5)
+    np.testing.assert_allclose(b.d2, e2, rtol=2e-5)
