@@ -14,6 +14,7 @@ import os
 import signal
 import time
 import warnings
+from pathlib import Path
 
 from domain.errors import UnknownChoiceError, choices_message
 from domain.types import Action, Plan, PlanResult, PlanStatus
@@ -152,10 +153,38 @@ def _run_in_child(engine: Engine, problem, timeout: float):
         recv.close()
 
 
+def _descendants(pid: int) -> list[int]:
+    """Every process below `pid` (Linux /proc), children first found first."""
+    found, todo = [], [pid]
+    while todo:
+        parent = todo.pop()
+        for task in Path(f"/proc/{parent}/task").glob("*"):
+            try:
+                kids = [int(k) for k in (task / "children").read_text().split()]
+            except OSError:
+                continue
+            found += kids
+            todo += kids
+    return found
+
+
 def _kill_group(child) -> None:
+    """Kill the child, its process group and every descendant.
+
+    UP starts Fast Downward with `start_new_session=True`, so it leaves the child's group: its
+    processes are found through /proc and killed one by one.
+    """
     if child.is_alive():
-        try:
-            os.killpg(child.pid, signal.SIGKILL)
-        except (ProcessLookupError, PermissionError):
-            child.kill()
+        victims = _descendants(child.pid)
+        for sig_target in (lambda: os.killpg(child.pid, signal.SIGKILL), child.kill):
+            try:
+                sig_target()
+                break
+            except (ProcessLookupError, PermissionError):
+                continue
+        for pid in victims:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
     child.join()

@@ -120,25 +120,33 @@ def write_scene(scene: TowerScene, folder: Path) -> Path:
 
 
 def random_scene(n_blocks: int, rng: np.random.Generator, name: str | None = None) -> TowerScene:
-    """Random initial towers and random goal towers of `n_blocks` blocks on one table.
+    """Random initial towers and different random goal towers of `n_blocks` blocks on one table.
 
-    The table gets n_blocks + 2 slots, so every block could stand alone with room to spare; goal
-    towers stand anywhere on the table.
+    The table gets one slot more than the larger number of towers (initial or goal): room to
+    work without a sea of interchangeable free slots, which only multiplies the states an
+    optimal planner must tell apart. Goal towers stand anywhere on the table.
     """
-    table = Surface("table", (0.8, SLOT_PITCH * (n_blocks + 2), 0.05), (1.0, 0.0, 0.725), n_blocks + 2)
     blocks = [f"b{i + 1}" for i in range(n_blocks)]
 
     def towers() -> list[list[str]]:
         order = list(rng.permutation(blocks))
-        cuts = sorted(rng.choice(np.arange(1, n_blocks), size=rng.integers(0, n_blocks), replace=False)) if n_blocks > 1 else []
+        k = int(rng.integers(0, n_blocks)) if n_blocks > 1 else 0
+        cuts = sorted(rng.choice(np.arange(1, n_blocks), size=k, replace=False)) if k else []
         bounds = [0, *cuts, n_blocks]
         return [[str(b) for b in order[a:z]] for a, z in zip(bounds, bounds[1:])]
 
+    def relations(ts: list[list[str]]) -> set[tuple[str, str]]:
+        return {(up, down) for t in ts for down, up in zip(t, t[1:])}
+
     start = towers()
-    slots = rng.choice(table.n_slots, size=len(start), replace=False)
+    goal = towers()
+    while n_blocks > 1 and relations(goal) == relations(start):
+        goal = towers()
+    n_slots = max(len(start), len(goal)) + 1
+    table = Surface("table", (0.8, SLOT_PITCH * n_slots, 0.05), (1.0, 0.0, 0.725), n_slots)
+    slots = rng.choice(n_slots, size=len(start), replace=False)
     init = {table.slot_names()[int(i)]: t for i, t in zip(sorted(slots), start)}
-    goal = [("table", t) for t in towers()]
-    return TowerScene(name or f"towers{n_blocks}", (table,), init, goal)
+    return TowerScene(name or f"towers{n_blocks}", (table,), init, [("table", t) for t in goal])
 
 
 SHIPPED = (

@@ -89,3 +89,33 @@ def test_timeout_holds_for_pyperplan(tmp_path):
     problem.write_text(problem_text(random_scene(40, np.random.default_rng(0))))
     result = plan_problem(problem, engine="pyperplan", timeout=1.0)
     assert result.status is PlanStatus.TIMEOUT and result.plan is None
+
+
+def test_timeout_kills_fast_downward_subprocesses(tmp_path):
+    """Fast Downward runs in its own session; a timeout must still leave no planner running."""
+    import os
+
+    import numpy as np
+
+    from planner import plan_problem
+    from problems.towers import problem_text, random_scene
+
+    def downward_pids():
+        pids = set()
+        for proc in os.listdir("/proc"):
+            if proc.isdigit():
+                try:
+                    cmd = open(f"/proc/{proc}/cmdline", "rb").read().decode(errors="replace")
+                    stat = open(f"/proc/{proc}/stat").read()
+                except OSError:
+                    continue
+                if str(tmp_path) in cmd or ("downward" in cmd and ") Z " not in stat):
+                    pids.add(int(proc))
+        return pids
+
+    before = downward_pids()
+    problem = tmp_path / "big.pddl"
+    problem.write_text(problem_text(random_scene(14, np.random.default_rng(1))))
+    result = plan_problem(problem, engine="fast-downward-opt", timeout=1.5)
+    assert result.status is PlanStatus.TIMEOUT
+    assert downward_pids() - before == set()
