@@ -55,7 +55,7 @@ def plot(rows: list[dict], path: Path, timeout: float) -> None:
         pts = [r for r in rows if r["engine"] == engine and r["instance"].startswith("towers")]
         jitter = (k - 1) * 0.03
         ok = [r for r in pts if r["status"] == "solved"]
-        late = [r for r in pts if r["status"] != "solved"]
+        late = [r for r in pts if r["status"] == "timeout"]
         line = ax_t.plot([r["n_objects"] * (1 + jitter) for r in ok], [r["solve_time"] for r in ok], "o",
                          label=engine, alpha=0.7)[0]
         ax_t.plot([r["n_objects"] * (1 + jitter) for r in late], [timeout] * len(late), "x",

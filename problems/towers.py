@@ -122,7 +122,7 @@ def write_scene(scene: TowerScene, folder: Path) -> Path:
 def random_scene(n_blocks: int, rng: np.random.Generator, name: str | None = None) -> TowerScene:
     """Random initial towers and different random goal towers of `n_blocks` blocks on one table.
 
-    The table gets one slot more than the larger number of towers (initial or goal): room to
+    The table gets two slots more than the larger number of towers (initial or goal): room to
     work without a sea of interchangeable free slots, which only multiplies the states an
     optimal planner must tell apart. Goal towers stand anywhere on the table.
     """
@@ -142,7 +142,7 @@ def random_scene(n_blocks: int, rng: np.random.Generator, name: str | None = Non
     goal = towers()
     while n_blocks > 1 and relations(goal) == relations(start):
         goal = towers()
-    n_slots = max(len(start), len(goal)) + 1
+    n_slots = max(len(start), len(goal)) + 2
     table = Surface("table", (0.8, SLOT_PITCH * n_slots, 0.05), (1.0, 0.0, 0.725), n_slots)
     slots = rng.choice(n_slots, size=len(start), replace=False)
     init = {table.slot_names()[int(i)]: t for i, t in zip(sorted(slots), start)}
