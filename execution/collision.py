@@ -35,6 +35,8 @@ class _RobotShape:
     T_joint_shape: np.ndarray
     obj: object  # fcl.CollisionObject
     radius: float  # [m] bounding-sphere radius about the shape's origin
+    box_centre: np.ndarray = None  # (3,) a box covering the shape, in the shape's frame [m]
+    box_half: np.ndarray = None  # (3,) its half extents [m]
 
 
 @dataclass
@@ -83,19 +85,23 @@ def fcl_geometry(geometry: Geometry):
 
 
 def _coal_to_fcl(geom):
-    """Pinocchio's (coal) primitive -> (fcl geometry, bounding radius about its centre) [m]."""
+    """Pinocchio's (coal) primitive -> (fcl geometry, bounding radius, covering box half extents (3,)),
+    all about its centre [m]."""
     import fcl
 
     name = type(geom).__name__
     if name == "Box":
         h = np.array(geom.halfSide)
-        return fcl.Box(*(2 * h)), float(np.linalg.norm(h))
+        return fcl.Box(*(2 * h)), float(np.linalg.norm(h)), h
+    r = float(geom.radius)
     if name == "Cylinder":
-        return fcl.Cylinder(geom.radius, 2 * geom.halfLength), float(np.hypot(geom.radius, geom.halfLength))
+        hl = float(geom.halfLength)
+        return fcl.Cylinder(r, 2 * hl), float(np.hypot(r, hl)), np.array([r, r, hl])
     if name == "Capsule":
-        return fcl.Capsule(geom.radius, 2 * geom.halfLength), float(geom.radius + geom.halfLength)
+        hl = float(geom.halfLength)
+        return fcl.Capsule(r, 2 * hl), r + hl, np.array([r, r, hl + r])
     if name == "Sphere":
-        return fcl.Sphere(geom.radius), float(geom.radius)
+        return fcl.Sphere(r), r, np.array([r, r, r])
     raise SceneFormatError(f"robot collision shape {name} is not supported (boxes, cylinders, capsules, spheres)")
 
 
@@ -149,7 +155,7 @@ class CollisionChecker:
         gm = self.fetch.collision_model
         model = self.fetch.model
         for go in gm.geometryObjects:
-            geom, radius = _coal_to_fcl(go.geometry)
+            geom, radius, half = _coal_to_fcl(go.geometry)
             self._links.append(
                 _RobotShape(
                     part=model.frames[go.parentFrame].name,
@@ -157,6 +163,8 @@ class CollisionChecker:
                     T_joint_shape=np.array(go.placement.homogeneous),
                     obj=fcl.CollisionObject(geom, fcl.Transform()),
                     radius=radius,
+                    box_centre=np.zeros(3),
+                    box_half=half,
                 )
             )
         self.link_names = tuple(dict.fromkeys(s.part for s in self._links))
@@ -224,9 +232,11 @@ class CollisionChecker:
         T_joint_object = frame.placement.homogeneous @ T_gripper_object.matrix
         # the culling sphere is centred at the object's origin, so it must cover every vertex
         radius = max(radius, float(np.max(np.linalg.norm(verts, axis=1))))
+        lo, hi = verts.min(0), verts.max(0)
         self._attached.append(
             _RobotShape(name, int(frame.parentJoint), T_joint_object,
-                        self._fcl.CollisionObject(geom, self._fcl.Transform()), radius)
+                        self._fcl.CollisionObject(geom, self._fcl.Transform()), radius,
+                        box_centre=(lo + hi) / 2, box_half=(hi - lo) / 2)
         )
         self._attached_geometry = getattr(self, "_attached_geometry", {})
         self._attached_geometry[name] = geometry
@@ -262,6 +272,10 @@ class CollisionChecker:
         shapes = self._links + self._attached
         self._shapes = shapes
         self._radii = np.array([s.radius for s in shapes])
+        self._box_centre = np.array([s.box_centre for s in shapes])
+        self._box_half = np.array([s.box_half for s in shapes])
+        self._shape_R = np.array([s.T_joint_shape[:3, :3] for s in shapes])
+        self._shape_p = np.array([s.T_joint_shape[:3, 3] for s in shapes])
         self._joints = [s.joint for s in shapes]
         n_links = len(self._links)
         pi, pj = [], []
@@ -282,6 +296,7 @@ class CollisionChecker:
         self._pi, self._pj = np.array(pi, dtype=int), np.array(pj, dtype=int)
         self._lo = np.array([e.lo for e in self._env]).reshape(-1, 3)
         self._hi = np.array([e.hi for e in self._env]).reshape(-1, 3)
+        self._env_centre, self._env_half = (self._lo + self._hi) / 2, (self._hi - self._lo) / 2
         allowed = np.zeros((len(shapes), len(self._env)), dtype=bool)
         for i, s in enumerate(shapes):
             for j, e in enumerate(self._env):
@@ -356,52 +371,75 @@ class CollisionChecker:
             self._tree.append((j, int(model.parents[j]), np.array(model.jointPlacements[j].homogeneous),
                                prismatic, axis, int(model.joints[j].idx_q)))
 
-    def batch_placements(self, Q_arm: np.ndarray) -> np.ndarray:
-        """T_base_shape (B, G, 4, 4) of every robot shape (held objects last) for states (B, 8).
-
-        NumPy forward kinematics over the batch; it matches Pinocchio's (see the tests)."""
+    def _batch_shapes(self, Q_arm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rotations (B, G, 3, 3) and positions (B, G, 3) of every shape for states (B, 8)."""
         if not hasattr(self, "_tree"):
             self._build_batch_fk()
         Q_arm = np.atleast_2d(np.asarray(Q_arm, dtype=float))
         B = Q_arm.shape[0]
-        Q = np.tile(self.q_rest, (B, 1))
-        Q[:, self.fetch.arm_idx] = Q_arm
-        oMi = {0: np.broadcast_to(np.eye(4), (B, 4, 4))}
+        arm_q = {int(iq): Q_arm[:, k] for k, iq in enumerate(self.fetch.arm_idx)}
+        Rs = {0: np.broadcast_to(np.eye(3), (B, 3, 3))}
+        ps = {0: np.zeros((B, 3))}
         for j, parent, M, prismatic, axis, iq in self._tree:
-            q = Q[:, iq]
-            X = np.zeros((B, 4, 4))
-            X[:, 3, 3] = 1.0
-            if prismatic:
-                X[:, :3, :3] = np.eye(3)
-                X[:, :3, 3] = q[:, None] * axis
+            MR, Mp = M[:3, :3], M[:3, 3]
+            q = arm_q.get(iq)
+            Rp, pp = Rs[parent], ps[parent]
+            if q is None:  # a joint outside the group: fixed at its rest value
+                qr = self.q_rest[iq]
+                if prismatic:
+                    R_loc, p_loc = MR, Mp + MR @ (qr * axis)
+                else:
+                    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+                    R_loc, p_loc = MR @ (np.eye(3) + np.sin(qr) * K + (1 - np.cos(qr)) * (K @ K)), Mp
+                Rs[j], ps[j] = Rp @ R_loc, pp + Rp @ p_loc
+            elif prismatic:
+                Rs[j] = Rp @ MR
+                ps[j] = pp + np.einsum("bij,bj->bi", Rp, Mp + q[:, None] * (MR @ axis))
             else:
                 K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-                X[:, :3, :3] = np.eye(3) + np.sin(q)[:, None, None] * K + (1 - np.cos(q))[:, None, None] * (K @ K)
-            oMi[j] = oMi[parent] @ M @ X
-        joints = np.stack([oMi[s.joint] for s in self._shapes], axis=1)  # (B, G, 4, 4)
-        return joints @ np.array([s.T_joint_shape for s in self._shapes])[None]
+                rot = np.eye(3) + np.sin(q)[:, None, None] * K + (1 - np.cos(q))[:, None, None] * (K @ K)
+                Rs[j] = Rp @ (MR @ rot)
+                ps[j] = pp + Rp @ Mp
+        RJ = np.stack([Rs[s.joint] for s in self._shapes], axis=1)  # (B, G, 3, 3)
+        pJ = np.stack([ps[s.joint] for s in self._shapes], axis=1)
+        return RJ @ self._shape_R[None], pJ + np.einsum("bgij,gj->bgi", RJ, self._shape_p)
+
+    def batch_placements(self, Q_arm: np.ndarray) -> np.ndarray:
+        """T_base_shape (B, G, 4, 4) of every robot shape (held objects last) for states (B, 8).
+
+        NumPy forward kinematics over the batch; it matches Pinocchio's (see the tests)."""
+        R, p = self._batch_shapes(Q_arm)
+        T = np.zeros(R.shape[:2] + (4, 4))
+        T[..., :3, :3], T[..., :3, 3], T[..., 3, 3] = R, p, 1.0
+        return T
 
     def first_colliding(self, Q_arm: np.ndarray) -> int:
         """The index of the first of states (B, 8) in collision, or -1 when none is (limits are
-        not checked here)."""
+        not checked here). Pairs are culled with world-axis boxes covering each shape (and
+        bounding spheres for robot pairs) before `fcl.collide`."""
         fcl, req, shapes, env = self._fcl, self._request, self._shapes, self._env
-        T = self.batch_placements(Q_arm)
-        C = T[:, :, :3, 3]
-        r = self._radii
+        R, P = self._batch_shapes(Q_arm)
+        centre = P + np.einsum("bgij,gj->bgi", R, self._box_centre)  # (B, G, 3) covering AABBs
+        half = np.einsum("bgij,gj->bgi", np.abs(R), self._box_half)
         events = []
         if len(env):
-            nearest = np.clip(C[:, :, None, :], self._lo[None, None], self._hi[None, None])
-            close = np.sum((nearest - C[:, :, None, :]) ** 2, axis=3) <= (r[None, :, None]) ** 2
-            close &= ~self._env_allowed[None]
+            gap = np.abs(centre[:, :, None, :] - self._env_centre[None, None]) - half[:, :, None, :]
+            close = np.all(gap <= self._env_half[None, None], axis=3) & ~self._env_allowed[None]
             b, i, j = np.nonzero(close)
             events.append(np.stack([b, i, j, np.zeros_like(b)], axis=1))
         if len(self._pi):
-            d2 = np.sum((C[:, self._pi] - C[:, self._pj]) ** 2, axis=2)
-            b, k = np.nonzero(d2 <= (r[self._pi] + r[self._pj])[None] ** 2)
-            events.append(np.stack([b, self._pi[k], self._pj[k], np.ones_like(b)], axis=1))
+            pi, pj = self._pi, self._pj
+            r = self._radii
+            d2 = np.sum((P[:, pi] - P[:, pj]) ** 2, axis=2)
+            near = d2 <= (r[pi] + r[pj])[None] ** 2
+            near &= np.all(np.abs(centre[:, pi] - centre[:, pj]) <= half[:, pi] + half[:, pj], axis=2)
+            b, k = np.nonzero(near)
+            events.append(np.stack([b, pi[k], pj[k], np.ones_like(b)], axis=1))
         if not events:
             return -1
         ev = np.concatenate(events)
+        if not len(ev):
+            return -1
         ev = ev[np.argsort(ev[:, 0], kind="stable")]
         current, placed = -1, set()
         for b, i, j, is_self in ev.tolist():
@@ -409,7 +447,7 @@ class CollisionChecker:
                 current, placed = b, set()
             for k in ((i, j) if is_self else (i,)):
                 if k not in placed:
-                    shapes[k].obj.setTransform(_fcl_transform(T[b, k]))
+                    shapes[k].obj.setTransform(fcl.Transform(R[b, k], P[b, k]))
                     placed.add(k)
             other = shapes[j].obj if is_self else env[j].obj
             if fcl.collide(shapes[i].obj, other, req, fcl.CollisionResult()):

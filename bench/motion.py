@@ -1,0 +1,120 @@
+"""Pick-style arm motion benchmark: tuck -> a pre-grasp over a cluttered table, seeded queries.
+
+Each query builds a table in front of the robot with 5-10 random boxes and cylinders on it, picks
+one at random, asks IK (collision-checked, seeded restarts) for a top-down gripper pose 10 cm above
+its top with a random yaw, then plans tuck -> that configuration. Reported: the planning time of
+`MotionPlanner.plan` (OMPL, simplification, dense re-check, timing), its median and 95th
+percentile over all queries (a failure counts as the time it took), the success rate, and the IK
+time apart.
+
+    .venv/bin/python -m bench.motion [--queries 50] [--seed 0] [--planner RRTConnect] [--time-limit 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from domain.errors import GoalsceneError
+from domain.types import Geometry, ObjectRole, Pose, Scene, SceneObject, ShapeKind
+
+TABLE_TOP = 0.72  # [m]
+
+
+def cluttered_table(rng: np.random.Generator) -> tuple[Scene, list[tuple[SceneObject, float]]]:
+    """A 0.7 x 1.2 m table 0.45 m in front of the base, and 5-10 objects with their heights [m]."""
+    table = SceneObject("table", ObjectRole.SURFACE, Geometry(ShapeKind.BOX, (0.7, 1.2, TABLE_TOP)),
+                        Pose.from_xyz_rpy((0.80, 0.0, TABLE_TOP / 2)))
+    objects: list[tuple[SceneObject, float]] = []
+    n = int(rng.integers(5, 11))
+    while len(objects) < n:
+        xy = np.array([rng.uniform(0.52, 0.85), rng.uniform(-0.4, 0.4)])
+        if any(np.linalg.norm(xy - o.T_world_object.translation[:2]) < 0.12 for o, _ in objects):
+            continue
+        if rng.random() < 0.5:
+            h = rng.uniform(0.06, 0.2)
+            g = Geometry(ShapeKind.BOX, (rng.uniform(0.04, 0.08), rng.uniform(0.04, 0.08), h))
+        else:
+            h = rng.uniform(0.06, 0.2)
+            g = Geometry(ShapeKind.CYLINDER, (rng.uniform(0.025, 0.04), h))
+        pose = Pose.from_xyz_rpy((xy[0], xy[1], TABLE_TOP + h / 2), (0, 0, rng.uniform(-np.pi, np.pi)))
+        objects.append((SceneObject(f"obj{len(objects)}", ObjectRole.MOVABLE, g, pose), h))
+    return Scene((table, *(o for o, _ in objects))), objects
+
+
+def pregrasp(obj: SceneObject, height: float, rng: np.random.Generator) -> Pose:
+    """The gripper pointing down (its x axis along -z), 10 cm above the object's top, random yaw."""
+    yaw = rng.uniform(-np.pi, np.pi)
+    c, s = np.cos(yaw), np.sin(yaw)
+    R = np.array([[0.0, -s, c], [0.0, c, s], [-1.0, 0.0, 0.0]])
+    p = obj.T_world_object.translation + np.array([0, 0, height / 2 + 0.10])
+    return Pose.from_rt(R, p)
+
+
+def run(queries: int, seed: int, planner: str, time_limit: float) -> dict:
+    from execution.collision import CollisionChecker
+    from execution.fetch import TUCK
+    from execution.motion import MotionPlanner
+
+    plan_times, ik_times, ok, ik_fail, durations = [], [], [], 0, []
+    for i in range(queries):
+        rng = np.random.default_rng([seed, i])
+        scene, objects = cluttered_table(rng)
+        checker = CollisionChecker(scene=scene)
+        mp = MotionPlanner(checker)
+        q_goal = None
+        for _ in range(5):  # an object whose pre-grasp IK finds a collision-free solution
+            obj, h = objects[int(rng.integers(len(objects)))]
+            t0 = time.perf_counter()
+            try:
+                q_goal = mp.kinematics.solve_ik(pregrasp(obj, h, rng), rng, accept=checker.is_valid)
+            except GoalsceneError:
+                ik_fail += 1
+            ik_times.append(time.perf_counter() - t0)
+            if q_goal is not None:
+                break
+        if q_goal is None:
+            continue
+        t0 = time.perf_counter()
+        try:
+            traj = mp.plan(TUCK, q_goal, planner=planner, time_limit=time_limit)
+            solved = True
+            durations.append(traj.duration)
+        except GoalsceneError:
+            solved = False
+        plan_times.append(time.perf_counter() - t0)
+        ok.append(solved and plan_times[-1] <= time_limit)
+    t = np.array(plan_times)
+    return {
+        "queries": len(t),
+        "solved_within_limit": float(np.mean(ok)),
+        "median_s": float(np.median(t)),
+        "p95_s": float(np.percentile(t, 95)),
+        "max_s": float(np.max(t)),
+        "ik_median_s": float(np.median(ik_times)),
+        "ik_failures": ik_fail,
+        "trajectory_duration_median_s": float(np.median(durations)) if durations else float("nan"),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--queries", type=int, default=50)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--planner", default="RRTConnect")
+    parser.add_argument("--time-limit", type=float, default=1.0)
+    args = parser.parse_args(argv)
+    r = run(args.queries, args.seed, args.planner, args.time_limit)
+    print(f"{args.planner}, {r['queries']} queries (seed {args.seed}), limit {args.time_limit:g} s")
+    print(f"  planning time: median {1e3 * r['median_s']:.1f} ms, p95 {1e3 * r['p95_s']:.1f} ms, "
+          f"max {1e3 * r['max_s']:.1f} ms")
+    print(f"  solved within the limit: {100 * r['solved_within_limit']:.0f} %")
+    print(f"  IK (collision-checked): median {1e3 * r['ik_median_s']:.1f} ms, {r['ik_failures']} failed poses")
+    print(f"  trajectory duration: median {r['trajectory_duration_median_s']:.2f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
