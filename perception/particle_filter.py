@@ -50,8 +50,12 @@ class FilterParams:
     data_fraction: initial positions seeded from the depth (the rest uniform over the view);
     resting_fraction: initial orientations resting on a box face (the rest uniform on SO(3));
     reseed: the chance, decaying to 0 at half time, that a diffused object is drawn afresh;
+    min_object_height: a cluster of points above the plane lower than this [m] is not an object;
     penetration: tolerated sinking [m] into the table or another object;
-    refine_top: how many of the best distinct hypotheses ICP refines (0: none).
+    refine_top: how many of the best distinct hypotheses ICP refines (0: none);
+    search_fraction: the share of the iterations spent on the per-object search;
+    oversample: proposals drawn per particle when an object's search starts;
+    swaps: test exchanging each pair of objects' places once the joint stage has started.
     """
 
     particles: int = 625
@@ -68,9 +72,13 @@ class FilterParams:
     reseed: float = 0.1
     foreground_height: float = 0.008
     cluster_radius: float = 0.012
+    min_object_height: float = 0.025
     penetration: float = 0.006
     constraints: bool = True
     refine_top: int = 4
+    search_fraction: float = 0.5
+    oversample: int = 4
+    swaps: bool = True
     icp_iterations: int = 30
     icp_max_distance: float = 0.02
 
@@ -297,7 +305,13 @@ class ParticleFilter:
         pts = depth_points(self.frame.depth, self.frame.intrinsics, stride=2)
         h = self.plane.height(pts)
         r_max = max(p.radius for p in self.priors)
-        fg = pts[(h > self.params.foreground_height) & (h < 4 * r_max + 0.1)]
+        # on the table: above the plane, and over the region its inliers cover (support frame x, y)
+        T_sc = self.plane.T_camera_support.inverse()
+        xy = T_sc.apply(pts)[:, :2]
+        inl = np.abs(h) < 0.006
+        lo, hi = np.percentile(xy[inl], 1, axis=0) - 0.02, np.percentile(xy[inl], 99, axis=0) + 0.02
+        over = np.all((xy >= lo) & (xy <= hi), axis=1)
+        fg = pts[(h > self.params.foreground_height) & (h < 4 * r_max + 0.1) & over]
         if len(fg) < 10:
             raise ObservationError("no points above the support plane: nothing to estimate the objects from")
         # keep the clusters (connected at cluster_radius) that could hold an object
@@ -305,7 +319,11 @@ class ParticleFilter:
         cells = (vox[0] + 0.5) * 0.005
         labels = _components(cells, self.params.cluster_radius)
         counts = np.bincount(labels)
-        keep = counts[labels] >= 10
+        top = np.zeros(len(counts))
+        np.maximum.at(top, labels, self.plane.height(cells))
+        # a cluster that could hold an object: enough points, and rising above the table's
+        # unevenness (min_object_height), so that a warped or raised patch of table is left out
+        keep = (counts[labels] >= 10) & (top[labels] >= self.params.min_object_height)
         if not np.any(keep):
             keep = np.ones(len(cells), bool)
         self.fg_cells = cells[keep]
@@ -313,10 +331,13 @@ class ParticleFilter:
         self.cluster_centres = np.array([cells[labels == c].mean(axis=0) for c in np.unique(labels[keep])])
         self.fg_points = fg
 
-    def propose(self, k: int, n: int) -> np.ndarray:
-        """`n` fresh poses (n, 4, 4) T_camera_object of object k, drawn from the initial proposal."""
+    def propose(self, k: int, n: int, at: np.ndarray | None = None) -> np.ndarray:
+        """`n` fresh poses (n, 4, 4) T_camera_object of object k, drawn from the initial proposal
+        (or only their orientations, about the position `at` (3,) [m], camera frame)."""
         p, prior, rng = self.params, self.priors[k], self.rng
         pos = np.empty((n, 3))
+        if at is not None:
+            return self._orient(k, np.tile(np.asarray(at, dtype=np.float64), (n, 1)))
         data = rng.random(n) < p.data_fraction
         nd = int(data.sum())
         if nd:
@@ -337,6 +358,14 @@ class ParticleFilter:
             h_ray = -(ray @ self.plane.normal)  # height lost per unit t
             t_lo = np.maximum(0.2, t_plane - 0.3 / np.maximum(h_ray, 1e-3))
             pos[~data] = ray * rng.uniform(t_lo, t_plane)[:, None]
+        return self._orient(k, pos)
+
+    def _orient(self, k: int, pos: np.ndarray) -> np.ndarray:
+        """Poses (n, 4, 4) at positions (n, 3): orientations uniform, or resting on a box face
+        (then dropped onto the plane)."""
+        p, prior, rng = self.params, self.priors[k], self.rng
+        n = len(pos)
+        pos = pos.copy()
         R = random_rotations(n, rng)
         rest = rng.random(n) < p.resting_fraction
         nr = int(rest.sum())
@@ -419,40 +448,90 @@ class ParticleFilter:
             lo, hi = (mid, hi) if ess >= target else (lo, mid)
         return float(np.exp(lo) / spread)
 
-    def run(self, progress: Progress | None = None) -> FilterResult:
-        t0 = time.perf_counter()
+    def _anneal(self, T: np.ndarray, lw: np.ndarray, objects: Sequence[int], n_iter: int, a0: float, a1: float,
+                best: list, progress, done: list, swaps: bool) -> tuple[np.ndarray, np.ndarray]:
+        """`n_iter` filter iterations over particles T (P, K, 4, 4), each diffusing one of `objects`
+        in turn, the schedule running from fraction a0 to a1 of the whole; `best` = [T, lw]."""
         p, rng = self.params, self.rng
-        P, K, N = p.particles, len(self.names), p.iterations
-        T = self.initial_particles()
-        lw = self._constrained(T, self.scorer(T))
-        best_i = int(np.argmax(lw))
-        best_T, best_lw = T[best_i].copy(), float(lw[best_i])
-        trace = []
-        for it in range(N):
-            a = it / max(N - 1, 1)
+        P = len(T)
+        for it in range(n_iter):
+            a = a0 + (a1 - a0) * it / max(n_iter - 1, 1)
             sig_t = p.sigma_t0 * (p.sigma_t1 / p.sigma_t0) ** a
             sig_r = p.sigma_r0 * (p.sigma_r1 / p.sigma_r0) ** a
-            k = it % K
+            k = objects[it % len(objects)]
             Tn = T.copy()
             Tn[:, k, :3, :3] = exp_so3(rng.normal(size=(P, 3)) * sig_r) @ T[:, k, :3, :3]
             Tn[:, k, :3, 3] += rng.normal(size=(P, 3)) * sig_t
             fresh = rng.random(P) < p.reseed * max(0.0, 1.0 - 2 * a)
-            fresh[0] = False
             if np.any(fresh):
                 Tn[fresh, k] = self.propose(k, int(fresh.sum()))
-            Tn[0] = best_T  # elitism: the best scene so far survives unchanged
+            if swaps and len(objects) > 1:  # exchange two objects' positions
+                sw = np.nonzero(rng.random(P) < p.reseed * max(0.0, 1.0 - 2 * a))[0]
+                if len(sw):
+                    j = np.array([o for o in objects if o != k])[rng.integers(len(objects) - 1, size=len(sw))]
+                    tk = Tn[sw, k, :3, 3].copy()
+                    Tn[sw, k, :3, 3] = Tn[sw, j, :3, 3]
+                    Tn[sw, j, :3, 3] = tk
+            Tn[0] = best[0]  # elitism: the best scene so far survives unchanged
             lwn = self._constrained(Tn, self.scorer(Tn))
             i = int(np.argmax(lwn))
-            if lwn[i] > best_lw:
-                best_T, best_lw = Tn[i].copy(), float(lwn[i])
+            if lwn[i] > best[1]:
+                best[0], best[1] = Tn[i].copy(), float(lwn[i])
             target = p.ess_start * (p.ess_end / p.ess_start) ** a
-            lam = self._lambda(lwn, target)
-            w = normalized_weights(lam * lwn)
+            w = normalized_weights(self._lambda(lwn, target) * lwn)
             idx = systematic_resample(w, rng)
             T, lw = Tn[idx], lwn[idx]
-            trace.append(best_lw)
+            done.append(best[1])
             if progress is not None:
-                progress(it + 1, N, best_lw)
+                progress(len(done), p.iterations, best[1])
+        return T, lw
+
+    def run(self, progress: Progress | None = None) -> FilterResult:
+        """Per-object annealed search (each object in turn, the ones before it at their best pose,
+        the ones after it hidden), then the joint filter over all objects, then ICP refinement.
+        The first `search_fraction` of the iterations go to the per-object stage."""
+        t0 = time.perf_counter()
+        p = self.params
+        P, K, N = p.particles, len(self.names), p.iterations
+        n_search = int(round(N * p.search_fraction)) if K > 1 else 0
+        trace: list[float] = []
+        T = np.tile(np.eye(4), (P, K, 1, 1))
+        T[:, :, 0, 3] = 50.0 + 10.0 * np.arange(K)  # far outside the view: renders and touches nothing
+        T[:, :, 2, 3] = 1.0
+        best: list = [T[0].copy(), -np.inf]
+        if n_search:
+            per = [n_search // K + (1 if k < n_search % K else 0) for k in range(K)]
+            for k in range(K):
+                T[:, :k] = best[0][None, :k]
+                # importance sampling: oversample the proposal, keep P by weight
+                cand = np.repeat(T[:1], p.oversample * P, axis=0)
+                cand[:, k] = self.propose(k, len(cand))
+                lwc = self._constrained(cand, self.scorer(cand))
+                i = int(np.argmax(lwc))
+                best = [cand[i].copy(), float(lwc[i])]
+                idx = systematic_resample(normalized_weights(self._lambda(lwc, p.ess_start) * lwc), self.rng, P)
+                T, lw = cand[idx], lwc[idx]
+                T, lw = self._anneal(T, lw, [k], per[k], 0.0, 0.6, best, progress, trace, False)
+                T, lw = self._inject_refined(T, lw, best, [k])
+        else:
+            T = self.initial_particles()
+        # joint stage: every object diffused in turn, from the per-object particle sets
+        lw = self._constrained(T, self.scorer(T))
+        i = int(np.argmax(lw))
+        if lw[i] > best[1] or not np.isfinite(best[1]):
+            best = [T[i].copy(), float(lw[i])]
+        a0 = 0.3 if n_search else 0.0
+        n_joint = N - n_search
+        chunks = max(1, min(4, n_joint // 10))
+        for c in range(chunks):
+            n_c = n_joint // chunks + (1 if c < n_joint % chunks else 0)
+            ca, cb = a0 + (1 - a0) * c / chunks, a0 + (1 - a0) * (c + 1) / chunks
+            T, lw = self._anneal(T, lw, list(range(K)), n_c, ca, cb, best, progress, trace, True)
+            T, lw = self._inject_refined(T, lw, best, None)
+            if p.swaps and K > 1 and c == 0:
+                self._try_swaps(best)
+                T[np.argmin(lw)], lw[np.argmin(lw)] = best[0], best[1]
+        best_T, best_lw = best
         weights = normalized_weights(self._lambda(lw, p.ess_end) * lw)
         if p.refine_top > 0:
             best_T, best_lw = self._refine(T, lw, best_T, best_lw)
@@ -461,16 +540,57 @@ class ParticleFilter:
 
     # -- refinement --
 
-    def _refine(self, T: np.ndarray, lw: np.ndarray, best_T: np.ndarray, best_lw: float):
+    def _inject_refined(self, T: np.ndarray, lw: np.ndarray, best: list, movable) -> tuple[np.ndarray, np.ndarray]:
+        """ICP the best distinct hypotheses, score them, and put them in place of the worst particles."""
+        cands = self._distinct(T, lw, best[0])
+        refined = np.stack([self.icp(c, movable=movable) for c in cands])
+        sc = self._constrained(refined, self.scorer(refined))
+        worst = np.argsort(lw)[: len(refined)]
+        T, lw = T.copy(), lw.copy()
+        T[worst], lw[worst] = refined, sc
+        i = int(np.argmax(sc))
+        if sc[i] > best[1]:
+            best[0], best[1] = refined[i].copy(), float(sc[i])
+        return T, lw
+
+    def _try_swaps(self, best: list) -> None:
+        """For each pair of objects, exchange their places, search each one's orientation there
+        (the others fixed, the partner hidden), ICP both, and keep the exchange if it scores better."""
+        K = len(self.names)
+        M = self.params.particles
+        for a in range(K):
+            for b in range(a + 1, K):
+                T = best[0].copy()
+                ca, cb = T[a, :3, 3].copy(), T[b, :3, 3].copy()
+                for k, at in ((a, cb), (b, ca)):
+                    cand = np.repeat(T[None], M, axis=0)
+                    other = b if k == a else a
+                    if k == a:
+                        cand[:, other, 0, 3] += 50.0  # hide the partner while placing the first
+                    cand[:, k] = self.propose(k, M, at=at)
+                    sc = self._constrained(cand, self.scorer(cand))
+                    top = np.argsort(-sc)[:3]
+                    refined = np.stack([self.icp(cand[i], movable=[k], iterations=10) for i in top])
+                    sr = self.scorer(refined)
+                    T = refined[int(np.argmax(sr))]
+                T = self.icp(T, movable=[a, b])
+                sc = float(self._constrained(T[None], self.scorer(T[None]))[0])
+                if sc > best[1]:
+                    best[0], best[1] = T, sc
+
+    def _distinct(self, T: np.ndarray, lw: np.ndarray, best_T: np.ndarray) -> list:
+        """The best scene and up to refine_top - 1 others, each 1 cm from the chosen ones."""
         cands = [best_T]
         for i in np.argsort(-lw):
-            if len(cands) >= self.params.refine_top:
-                break
-            if not np.isfinite(lw[i]):
+            if len(cands) >= max(1, self.params.refine_top) or not np.isfinite(lw[i]):
                 break
             d = min(np.max(np.linalg.norm(T[i, :, :3, 3] - c[:, :3, 3], axis=1)) for c in cands)
             if d > 0.01:
                 cands.append(T[i])
+        return cands
+
+    def _refine(self, T: np.ndarray, lw: np.ndarray, best_T: np.ndarray, best_lw: float):
+        cands = self._distinct(T, lw, best_T)
         refined = np.stack([self.icp(c) for c in cands] + cands)
         scores = self._constrained(refined, self.scorer(refined))
         j = int(np.argmax(scores))
@@ -478,9 +598,10 @@ class ParticleFilter:
             return refined[j].copy(), float(scores[j])
         return best_T, best_lw
 
-    def icp(self, T: np.ndarray, iterations: int | None = None) -> np.ndarray:
+    def icp(self, T: np.ndarray, iterations: int | None = None, movable: Sequence[int] | None = None) -> np.ndarray:
         """Multi-object point-to-plane ICP of a scene T (K, 4, 4) to the observed points above the
-        plane: each observed point pulls on the nearest visible model point of any object."""
+        plane: each observed point pulls on the nearest visible model point of any object; only the
+        `movable` objects (default all) move."""
         p = self.params
         T = np.array(T, dtype=np.float64)
         K = len(self.priors)
@@ -505,7 +626,7 @@ class ParticleFilter:
                 break
             dist, j = cKDTree(X).query(obs, k=1, distance_upper_bound=dmax)
             ok = np.isfinite(dist)
-            for k in range(K):
+            for k in range(K) if movable is None else movable:
                 sel = ok & (O[np.minimum(j, len(X) - 1)] == k)
                 if sel.sum() < 12:
                     continue
