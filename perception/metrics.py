@@ -37,3 +37,17 @@ def model_points(mesh, n: int = 2000, rng: np.random.Generator | None = None) ->
         return v
     rng = rng if rng is not None else np.random.default_rng(0)
     return v[rng.choice(len(v), size=n, replace=False)]
+
+
+def pose_errors(estimate, frame, meshes: dict, threshold: float = 0.01) -> list[dict]:
+    """One row per estimated object with ground truth: ADD and ADD-S [m] and whether ADD-S is below
+    `threshold` [m]. `estimate` is a SceneEstimate, `meshes` name -> trimesh [m]."""
+    rows = []
+    for obj in estimate.objects:
+        if obj.name not in frame.ground_truth:
+            continue
+        pts = model_points(meshes[obj.name])
+        gt = frame.ground_truth[obj.name]
+        a, s = add(obj.T_camera_object, gt, pts), add_s(obj.T_camera_object, gt, pts)
+        rows.append({"object": obj.name, "add": a, "add_s": s, "ok": bool(s < threshold)})
+    return rows

@@ -107,3 +107,40 @@ def load_estimator(name: str = DEFAULT_ESTIMATOR, **options) -> PoseEstimator:
     est = cls(**options)
     est.name = est.name or name
     return est
+
+
+def estimate_to_dict(est: SceneEstimate) -> dict:
+    """A JSON-ready dict of a SceneEstimate (transforms as 4x4 nested lists, metres, radians)."""
+    return {
+        "estimator": est.estimator,
+        "score": est.score,
+        "T_world_camera": est.T_world_camera.to_list(),
+        "objects": [
+            {
+                "name": o.name,
+                "T_camera_object": o.T_camera_object.to_list(),
+                "T_world_object": o.T_world_object.to_list(),
+                "spread_translation": o.spread_translation,
+                "spread_rotation": o.spread_rotation,
+            }
+            for o in est.objects
+        ],
+        "trace": list(est.trace),
+    }
+
+
+def estimate_from_dict(d: dict) -> SceneEstimate:
+    """The inverse of `estimate_to_dict` (SceneFormatError naming a missing or bad field)."""
+    from domain.errors import SceneFormatError
+
+    try:
+        objs = tuple(
+            ObjectEstimate(o["name"], Pose(o["T_camera_object"]), Pose(o["T_world_object"]),
+                           float(o["spread_translation"]), float(o["spread_rotation"]))
+            for o in d["objects"]
+        )
+        return SceneEstimate(objs, Pose(d["T_world_camera"]), float(d["score"]), tuple(d.get("trace", ())), d.get("estimator", ""))
+    except KeyError as exc:
+        raise SceneFormatError(f"estimate: missing field {exc.args[0]!r}") from None
+    except (TypeError, ValueError) as exc:
+        raise SceneFormatError(f"estimate: bad field ({exc})") from None
