@@ -62,6 +62,13 @@ def _motion_validator_class():
             b = np.array([s2[i] for i in range(n)])
             k = max(1, math.ceil(float(np.linalg.norm(b - a)) / self._step))
             states = a + (np.arange(1, k + 1)[:, None] / k) * (b - a)
+            if k > 8:  # coarse states first: most rejected edges fail there, early
+                coarse = np.zeros(k, dtype=bool)
+                coarse[3::4] = True
+                coarse[-1] = True
+                if self._checker.first_colliding(states[coarse]) >= 0:
+                    return False
+                states = states[~coarse]
             return self._checker.first_colliding(states) < 0
 
     return BatchMotionValidator
@@ -156,8 +163,10 @@ class MotionPlanner:
     ) -> JointTrajectory:
         """A collision-free timed motion from `q_start` to `q_goal` (8,) with the named OMPL planner.
 
-        `time_limit` [s] bounds the whole call; `resolution` is OMPL's state-check spacing as a
-        fraction of the space's extent (halved on each retry after a failed dense re-check).
+        `time_limit` [s] bounds the search and the simplification (at most `simplify_time` [s]);
+        the final dense re-check and timing run after it. `resolution` is OMPL's state-check
+        spacing as a fraction of the space's extent (halved on each retry after a failed dense
+        re-check); `max_range` [rad], if set, the planner's longest extension.
         Raises MotionError for an invalid start or goal or a path that keeps failing the re-check,
         PlanningTimeoutError when the planner finds nothing in time.
         """

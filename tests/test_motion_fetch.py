@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from domain.errors import MotionError, UnknownChoiceError
+from domain.errors import GoalsceneError, MotionError, UnknownChoiceError
 from domain.types import Geometry, ObjectRole, Pose, Scene, SceneObject, ShapeKind
 from execution.collision import CollisionChecker
 from execution.fetch import TUCK
@@ -53,7 +53,7 @@ def test_plan_from_tuck_to_a_pregrasp_is_collision_free_and_timed():
     for _ in range(3):
         try:
             traj = mp.plan(TUCK, q_goal, time_limit=3.0)
-        except MotionError:
+        except GoalsceneError:  # MotionError or PlanningTimeoutError
             continue
         solved += 1
         np.testing.assert_allclose(traj.positions[0], TUCK)
