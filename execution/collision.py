@@ -129,7 +129,6 @@ class CollisionChecker:
     `scene` objects are given in the world frame and placed with `T_world_base` (the robot's base in
     the world). `q_rest` (nq,) supplies the head and finger values. `disabled_pairs`: link pairs
     never checked against each other (default: the stored file; pass an empty set to check all).
-    `padding` [m] inflates nothing but the culling spheres; it is a safety margin only for culling.
     """
 
     def __init__(
