@@ -12,6 +12,7 @@ import abc
 import multiprocessing
 import os
 import signal
+import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -123,6 +124,10 @@ def get_engine(name: str) -> Engine:
 
 def _child_main(conn, engine: Engine, problem) -> None:
     os.setpgrp()  # a subprocess planner joins this group, so killing the group kills it too
+    # Fast Downward writes its translator output (output.sas, sas_plan) into the working
+    # directory: give it a scratch one, so nothing of the user's is written over.
+    scratch = tempfile.TemporaryDirectory(prefix="goalscene-plan-")
+    os.chdir(scratch.name)
     start = time.perf_counter()
     try:
         status, actions, message = engine._solve(problem)
@@ -131,6 +136,8 @@ def _child_main(conn, engine: Engine, problem) -> None:
         conn.send((PlanStatus.ERROR.value, None, time.perf_counter() - start, f"{type(exc).__name__}: {exc}"))
     finally:
         conn.close()
+        os.chdir("/")
+        scratch.cleanup()
 
 
 def _run_in_child(engine: Engine, problem, timeout: float):

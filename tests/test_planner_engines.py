@@ -119,3 +119,16 @@ def test_timeout_kills_fast_downward_subprocesses(tmp_path):
     result = plan_problem(problem, engine="fast-downward-opt", timeout=1.5)
     assert result.status is PlanStatus.TIMEOUT
     assert downward_pids() - before == set()
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_planning_writes_nothing_into_the_working_directory(engine, tmp_path, monkeypatch):
+    """Fast Downward writes output.sas into its cwd; the engine runs in a scratch folder instead."""
+    from planner import plan_problem
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "output.sas").write_text("the user's own file\n")
+    result = plan_problem("stack3", engine=engine, timeout=60)
+    assert result.status is PlanStatus.SOLVED
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["output.sas"]
+    assert (tmp_path / "output.sas").read_text() == "the user's own file\n"
