@@ -63,10 +63,55 @@ def sphere_box(
     return wp.vec4i(u0, v0, u1, v1)
 
 
+@wp.func
+def box_corners_box(
+    R: wp.mat33, t: wp.vec3, lo: wp.vec3, hi: wp.vec3, fx: float, fy: float, cx: float, cy: float,
+    width: int, height: int, near: float,
+) -> wp.vec4i:
+    """Pixel box of the 8 projected corners of the model-frame AABB [lo, hi] posed by (R, t); exact
+    for the box's projection, so conservative for the mesh. The whole image if a corner is behind `near`."""
+    umin = float(1.0e9)
+    umax = float(-1.0e9)
+    vmin = float(1.0e9)
+    vmax = float(-1.0e9)
+    behind = int(0)
+    for c in range(8):
+        x = lo[0]
+        y = lo[1]
+        z = lo[2]
+        if c % 2 == 1:
+            x = hi[0]
+        if (c / 2) % 2 == 1:
+            y = hi[1]
+        if c / 4 == 1:
+            z = hi[2]
+        q = R * wp.vec3(x, y, z) + t
+        if q[2] <= near:
+            behind = 1
+        else:
+            pu = fx * q[0] / q[2] + cx
+            pv = fy * q[1] / q[2] + cy
+            umin = wp.min(umin, pu)
+            umax = wp.max(umax, pu)
+            vmin = wp.min(vmin, pv)
+            vmax = wp.max(vmax, pv)
+    if behind != 0:
+        return wp.vec4i(0, 0, width, height)
+    u0 = wp.max(int(wp.floor(umin)) - 1, 0)
+    v0 = wp.max(int(wp.floor(vmin)) - 1, 0)
+    u1 = wp.min(int(wp.ceil(umax)) + 2, width)
+    v1 = wp.min(int(wp.ceil(vmax)) + 2, height)
+    if u0 >= u1 or v0 >= v1:
+        return wp.vec4i(0, 0, 0, 0)
+    return wp.vec4i(u0, v0, u1, v1)
+
+
 @wp.kernel
 def prepare_particles(
     T_camera_objects: wp.array2d(dtype=wp.mat44),
     radius: wp.array(dtype=float),
+    bounds_lo: wp.array(dtype=wp.vec3),
+    bounds_hi: wp.array(dtype=wp.vec3),
     fx: float,
     fy: float,
     cx: float,
@@ -79,7 +124,8 @@ def prepare_particles(
     roi: wp.array(dtype=wp.vec4i),
 ):
     """Per particle: each object's camera-to-object rotation, the camera origin in the object frame,
-    its projected bounding-sphere box, and the union box of the particle (its region of interest)."""
+    its pixel box (that of its bounding sphere cut by that of its posed AABB's corners), and the union
+    box of the particle (its region of interest)."""
     p = wp.tid()
     K = T_camera_objects.shape[1]
     ru0 = int(width)
@@ -94,6 +140,11 @@ def prepare_particles(
         R_object_camera[p, k] = Rt
         origin_object[p, k] = -(Rt * t)
         b = sphere_box(t, radius[k], fx, fy, cx, cy, width, height, 1.0e-3)
+        if b[0] < b[2]:
+            a = box_corners_box(R, t, bounds_lo[k], bounds_hi[k], fx, fy, cx, cy, width, height, 1.0e-3)
+            b = wp.vec4i(wp.max(a[0], b[0]), wp.max(a[1], b[1]), wp.min(a[2], b[2]), wp.min(a[3], b[3]))
+            if b[0] >= b[2] or b[1] >= b[3]:
+                b = wp.vec4i(0, 0, 0, 0)
         boxes[p, k] = b
         if b[0] < b[2]:
             ru0 = wp.min(ru0, b[0])

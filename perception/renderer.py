@@ -68,6 +68,8 @@ class SceneRenderer:
             self._meshes[n] = wp.Mesh(points=pts, indices=idx, bvh_constructor="sah")
         self.mesh_ids = wp.array(np.array([self._meshes[n].id for n in names], dtype=np.uint64), dtype=wp.uint64, device=dev)
         self.radius = wp.array(np.array([models.radius(n) for n in names], dtype=np.float32), dtype=float, device=dev)
+        self.bounds_lo = wp.array(np.array([models.vertices(n).min(axis=0) for n in names]), dtype=wp.vec3, device=dev)
+        self.bounds_hi = wp.array(np.array([models.vertices(n).max(axis=0) for n in names]), dtype=wp.vec3, device=dev)
 
         self.T_camera_objects = wp.zeros((P, K), dtype=wp.mat44, device=dev)
         self.R_object_camera = wp.zeros((P, K), dtype=wp.mat33, device=dev)
@@ -122,13 +124,13 @@ class SceneRenderer:
         wp.launch(
             kernels.prepare_particles,
             dim=P,
-            inputs=[self.T_camera_objects, self.radius, *self.camera_args, int(k.width), int(k.height)],
+            inputs=[self.T_camera_objects, self.radius, self.bounds_lo, self.bounds_hi, *self.camera_args, int(k.width), int(k.height)],
             outputs=[self.R_object_camera, self.origin_object, self.boxes, self.roi],
             device=self.device,
         )
 
     def regions(self, T_camera_objects: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Per-object sphere boxes (P, K, 4) and per-particle ROI boxes (P, 4), (u0, v0, u1, v1)."""
+        """Per-object pixel boxes (P, K, 4) and per-particle ROI boxes (P, 4), (u0, v0, u1, v1)."""
         P = self.upload(T_camera_objects)
         self.launch_prepare(P)
         return self.boxes.numpy()[:P].copy(), self.roi.numpy()[:P].copy()

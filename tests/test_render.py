@@ -142,7 +142,7 @@ def test_finite_support_slab(library: ModelLibrary) -> None:
     assert np.all(np.abs(local[:, 2]) <= 1e-4)
 
 
-def test_sphere_boxes_contain_every_rendered_pixel(library: ModelLibrary) -> None:
+def test_pixel_boxes_contain_every_projected_vertex(library: ModelLibrary) -> None:
     from perception.renderer import SceneRenderer
 
     rng = np.random.default_rng(11)
@@ -152,9 +152,15 @@ def test_sphere_boxes_contain_every_rendered_pixel(library: ModelLibrary) -> Non
     T[1, 1, 2, 3] = -1.0  # one behind the camera: an empty box
     r = SceneRenderer(library, names, INTRINSICS, 8)
     boxes, roi = r.regions(T)
+    tighter = 0
     for p in range(8):
         for k, n in enumerate(names):
-            assert tuple(boxes[p, k]) == sphere_pixel_box(T[p, k, :3, 3], library.radius(n), INTRINSICS)
+            s = sphere_pixel_box(T[p, k, :3, 3], library.radius(n), INTRINSICS)
+            b = boxes[p, k]
+            if b[0] < b[2]:  # within the sphere's box, and often strictly smaller
+                assert s[0] <= b[0] and s[1] <= b[1] and b[2] <= s[2] and b[3] <= s[3]
+                tighter += (b[2] - b[0]) * (b[3] - b[1]) < (s[2] - s[0]) * (s[3] - s[1])
+    assert tighter >= 12
     assert tuple(boxes[0, 0]) == (0, 0, 160, 120) and tuple(boxes[1, 1]) == (0, 0, 0, 0)
     for k, n in enumerate(names):  # every vertex projects into its object's box
         v = library.vertices(n).astype(np.float64)
