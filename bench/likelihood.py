@@ -4,7 +4,8 @@ One likelihood iteration = `SceneLikelihood.evaluate()` of P particles (poses co
 the (P,) results copied back, synchronised). Scene: the real YCB-Video frame 000001 (3 objects,
 16k faces each) with its table plane fitted from the depth, particles = ground truth + noise
 (1 cm, 5 deg per object). rel.diff: the largest relative difference of the log-weights from the
-first full-resolution strategy's (NaN for a strided one, a different sum). Strategies, in the same run: "naive" (one thread per pixel, every pixel
+first full-resolution strategy's (NaN for a strided one, a different sum); graph ms: the captured
+iteration replayed alone, without the host copies (CUDA graphs only). Strategies, in the same run: "naive" (one thread per pixel, every pixel
 cast against every object's BVH, atomics per particle), "roi" (fused render-and-score over each
 particle's projected bounding spheres), "roi+graph" (the same captured in a CUDA graph); "/sN"
 appended scores only every N-th pixel of every N-th row (the coarse levels of coarse-to-fine).
@@ -73,6 +74,20 @@ def time_evaluate(lik, T, min_time: float, max_iters: int) -> tuple[float, int]:
             return el / n, n
 
 
+def time_graph_only(lik, T, n: int = 50) -> float:
+    """Seconds per replay of the captured iteration alone (no pose upload, no result download)."""
+    import warp as wp
+
+    lik.evaluate(T)
+    graph = lik._graphs[len(T)]
+    wp.synchronize_device(lik.device)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        wp.capture_launch(graph)
+    wp.synchronize_device(lik.device)
+    return (time.perf_counter() - t0) / n
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--device", default="cpu")
@@ -126,13 +141,15 @@ def main(argv: list[str] | None = None) -> int:
                 ref = lw
             rel = float(np.max(np.abs(lw - ref) / np.maximum(np.abs(ref), 1e-12))) if not st else float("nan")
             label = s if threads is None else f"{s} t={threads}"
-            rows.append(dict(resolution=res, strategy=label, particles=P, ms=sec * 1e3, iters=n,
+            gpu_ms = time_graph_only(lik, T) * 1e3 if lik.use_graph else float("nan")
+            rows.append(dict(resolution=res, strategy=label, particles=P, ms=sec * 1e3, iters=n, graph_ms=gpu_ms,
                              particles_per_s=P / sec, max_rel_diff_vs_first=rel, machine=machine))
             print(f"  {res:>8} {label:<16} {sec * 1e3:10.3f} ms  ({n} iters)", flush=True)
     print(f"\nscene likelihood, {P} particles x {len(names)} YCB objects (16k faces) + table plane, on {machine}")
-    print(f"{'resolution':>10} {'strategy':<16} {'ms/iter':>10} {'particles/s':>13} {'rel.diff':>9}")
+    print(f"{'resolution':>10} {'strategy':<16} {'ms/iter':>10} {'particles/s':>13} {'rel.diff':>9} {'graph ms':>9}")
     for r in rows:
-        print(f"{r['resolution']:>10} {r['strategy']:<16} {r['ms']:10.3f} {r['particles_per_s']:13.0f} {r['max_rel_diff_vs_first']:9.1e}")
+        print(f"{r['resolution']:>10} {r['strategy']:<16} {r['ms']:10.3f} {r['particles_per_s']:13.0f}"
+              f" {r['max_rel_diff_vs_first']:9.1e} {r['graph_ms']:9.3f}")
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
     return 0
