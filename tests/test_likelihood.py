@@ -179,3 +179,33 @@ def test_pixel_stride_scores_the_grid_only(library, meshes, stride) -> None:
     np.testing.assert_allclose(a.d2, e2, rtol=2e-5)
     np.testing.assert_allclose(b.d1, e1, rtol=2e-5)
     np.testing.assert_allclose(b.d2, e2, rtol=2e-5)
+
+
+def test_gpu_path_needs_no_open3d_pinocchio_or_ompl() -> None:
+    """The GPU machine has only numpy, scipy, warp and trimesh: the whole path must run there."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = """
+import sys
+for m in ("open3d", "pinocchio", "ompl", "coal", "fcl"):
+    sys.modules[m] = None  # importing any of them now fails
+import numpy as np, trimesh
+from domain.types import CameraIntrinsics
+from perception.models import ModelLibrary
+from perception.likelihood import SceneLikelihood
+from perception.observation import image_normals
+k = CameraIntrinsics(60.0, 60.0, 19.5, 14.5, 40, 30)
+lib = ModelLibrary.from_trimesh({"b": trimesh.creation.box((0.1, 0.1, 0.1))})
+T = np.tile(np.eye(4), (2, 1, 1, 1)); T[:, 0, 2, 3] = [0.5, 0.6]
+lik = SceneLikelihood(lib, ["b"], k, 2)
+d = lik.render(T[:1])[0][0]
+lik.set_observation(d, image_normals(d, k))
+lw = lik.evaluate(T).log_weight
+assert lw[0] > lw[1], lw
+print("ok")
+"""
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr[-2000:]
