@@ -176,22 +176,48 @@ def _descendants(pid: int) -> list[int]:
 
 
 def _kill_group(child) -> None:
-    """Kill the child, its process group and every descendant.
+    """Kill the child, its process group and every descendant, and wait until they are gone.
 
     UP starts Fast Downward with `start_new_session=True`, so it leaves the child's group: its
-    processes are found through /proc and killed one by one.
+    processes are found through /proc, stopped while the tree is walked (a planner may start its
+    next stage, translate -> search, at any moment), then killed.
     """
     if child.is_alive():
-        victims = _descendants(child.pid)
-        for sig_target in (lambda: os.killpg(child.pid, signal.SIGKILL), child.kill):
-            try:
-                sig_target()
+        # Freeze the tree first, so nothing in it can start another process while it is walked.
+        victims: set[int] = {child.pid}
+        _signal(child.pid, signal.SIGSTOP)
+        for _ in range(50):
+            found = {d for pid in victims for d in _descendants(pid)} - victims
+            if not found:
                 break
-            except (ProcessLookupError, PermissionError):
-                continue
+            for pid in found:
+                _signal(pid, signal.SIGSTOP)
+            victims |= found
+        try:
+            os.killpg(child.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
         for pid in victims:
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except (ProcessLookupError, PermissionError):
-                pass
+            _signal(pid, signal.SIGKILL)
+        deadline = time.monotonic() + 2.0
+        while victims and time.monotonic() < deadline:
+            victims = {pid for pid in victims if _running(pid)}
+            if victims:
+                time.sleep(0.01)
     child.join()
+
+
+def _signal(pid: int, sig: int) -> None:
+    try:
+        os.kill(pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def _running(pid: int) -> bool:
+    """Whether `pid` still exists and is not a zombie."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat[stat.rindex(")") + 2] != "Z"
