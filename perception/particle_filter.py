@@ -44,7 +44,9 @@ Scorer = Callable[[np.ndarray], np.ndarray]
 class FilterParams:
     """Settings of the filter; the same defaults serve every frame.
 
-    resolution: the likelihood image's scale of the frame's (0.125 = 80x60 for 640x480);
+    resolution: the likelihood image's scale of the frame's (0.125 = 80x60 for 640x480), or None:
+    the integer block size that brings the focal length nearest `focal` [px] (the same angular
+    resolution for every camera: 1/8 for YCB-Video's 1066 px, 1/4 for a PrimeSense's 570 px);
     sigma_*: diffusion at the first and last iteration, translation [m] and rotation [rad];
     ess_*: the effective sample size kept by the annealed lambda_r, as a fraction of particles;
     data_fraction: initial positions seeded from the depth (the rest uniform over the view);
@@ -60,7 +62,8 @@ class FilterParams:
 
     particles: int = 625
     iterations: int = 400
-    resolution: float = 0.125
+    resolution: float | None = None
+    focal: float = 140.0
     sigma_t0: float = 0.02
     sigma_t1: float = 0.0015
     sigma_r0: float = 0.5
@@ -73,7 +76,7 @@ class FilterParams:
     foreground_height: float = 0.008
     cluster_radius: float = 0.012
     min_object_height: float = 0.025
-    penetration: float = 0.006
+    penetration: float = 0.01
     constraints: bool = True
     refine_top: int = 4
     search_fraction: float = 0.5
@@ -85,7 +88,7 @@ class FilterParams:
     def __post_init__(self) -> None:
         if self.particles < 2 or self.iterations < 1:
             raise ValueError(f"need at least 2 particles and 1 iteration, got {self.particles}, {self.iterations}")
-        if not 0 < self.resolution <= 1:
+        if self.resolution is not None and not 0 < self.resolution <= 1:
             raise ValueError(f"resolution must be in (0, 1], got {self.resolution}")
 
 
@@ -296,7 +299,10 @@ class ParticleFilter:
             from perception.models import ModelLibrary
 
             models = ModelLibrary.from_trimesh({n: meshes[n] for n in self.names})
-            scorer = RenderScorer(models, self.names, frame, self.plane, params.particles, params.resolution, device)
+            res = params.resolution
+            if res is None:
+                res = 1.0 / max(1, int(round(frame.intrinsics.fx / params.focal)))
+            scorer = RenderScorer(models, self.names, frame, self.plane, params.particles, res, device)
         self.scorer = scorer
 
     # -- observation-derived hypotheses --
@@ -330,19 +336,32 @@ class ParticleFilter:
         self.fg_labels = labels[keep]
         self.cluster_centres = np.array([cells[labels == c].mean(axis=0) for c in np.unique(labels[keep])])
         self.fg_points = fg
+        self._fg_p = None  # sampling probabilities of fg_cells (None: uniform)
+        self._active = [True] * len(self.priors)  # objects not parked out of view
 
-    def propose(self, k: int, n: int, at: np.ndarray | None = None) -> np.ndarray:
+    def _explain_away(self, T: np.ndarray, placed: Sequence[int]) -> None:
+        """Make proposals prefer the points above the table that the `placed` objects of scene T
+        (K, 4, 4) leave unexplained (farther than 1 cm from their surfaces)."""
+        if not placed:
+            self._fg_p = None
+            return
+        surf = np.concatenate([self.priors[k].points @ T[k, :3, :3].T + T[k, :3, 3] for k in placed])
+        d, _ = cKDTree(surf).query(self.fg_cells, k=1)
+        w = np.where(d > 0.01, 1.0, 0.05)
+        self._fg_p = w / w.sum()
+
+    def propose(self, k: int, n: int, at: np.ndarray | None = None, bottom: float | None = None) -> np.ndarray:
         """`n` fresh poses (n, 4, 4) T_camera_object of object k, drawn from the initial proposal
         (or only their orientations, about the position `at` (3,) [m], camera frame)."""
         p, prior, rng = self.params, self.priors[k], self.rng
         pos = np.empty((n, 3))
         if at is not None:
-            return self._orient(k, np.tile(np.asarray(at, dtype=np.float64), (n, 1)))
+            return self._orient(k, np.tile(np.asarray(at, dtype=np.float64), (n, 1)), bottom)
         data = rng.random(n) < p.data_fraction
         nd = int(data.sum())
         if nd:
             use_centre = rng.random(nd) < 0.2
-            q = self.fg_cells[rng.integers(len(self.fg_cells), size=nd)]
+            q = self.fg_cells[rng.choice(len(self.fg_cells), size=nd, p=self._fg_p)]
             q[use_centre] = self.cluster_centres[rng.integers(len(self.cluster_centres), size=int(use_centre.sum()))]
             ray = q / np.linalg.norm(q, axis=1, keepdims=True)
             push = rng.uniform(0.2, 0.8, size=nd) * prior.radius
@@ -360,14 +379,15 @@ class ParticleFilter:
             pos[~data] = ray * rng.uniform(t_lo, t_plane)[:, None]
         return self._orient(k, pos)
 
-    def _orient(self, k: int, pos: np.ndarray) -> np.ndarray:
+    def _orient(self, k: int, pos: np.ndarray, bottom: float | None = None) -> np.ndarray:
         """Poses (n, 4, 4) at positions (n, 3): orientations uniform, or resting on a box face
-        (then dropped onto the plane)."""
+        (then dropped onto the plane). With `bottom` [m], all rest on a face, their lowest point
+        at that height above the plane (on top of another object)."""
         p, prior, rng = self.params, self.priors[k], self.rng
         n = len(pos)
         pos = pos.copy()
         R = random_rotations(n, rng)
-        rest = rng.random(n) < p.resting_fraction
+        rest = rng.random(n) < (p.resting_fraction if bottom is None else 1.0)
         nr = int(rest.sum())
         if nr:
             nrm = self.plane.normal
@@ -377,7 +397,7 @@ class ParticleFilter:
             R[rest] = exp_so3(nrm[None] * rng.uniform(0, 2 * np.pi, size=(nr, 1))) @ R[rest]
             # drop onto the plane: lowest hull point at height 0
             low = np.min(np.einsum("nij,hj->nhi", R[rest], prior.hull) @ nrm, axis=1)
-            h = self.plane.height(pos[rest])
+            h = self.plane.height(pos[rest]) - (0.0 if bottom is None else bottom)
             pos[rest] = pos[rest] - (h + low)[:, None] * nrm
         T = np.tile(np.eye(4), (n, 1, 1))
         T[:, :3, :3] = R
@@ -391,12 +411,21 @@ class ParticleFilter:
         P, K = T.shape[:2]
         worst = np.zeros(P)
         nrm = self.plane.normal
+        kin = self.frame.intrinsics
         for k, prior in enumerate(self.priors):
+            if not self._active[k]:
+                continue
+            # the expected objects are in view: the centre projects into the image
+            c = T[:, k, :3, 3]
+            z = np.maximum(c[:, 2], 1e-6)
+            u, v = kin.fx * c[:, 0] / z + kin.cx, kin.fy * c[:, 1] / z + kin.cy
+            out = (c[:, 2] <= 0) | (u < 0) | (u > kin.width) | (v < 0) | (v > kin.height)
+            worst = np.where(out, np.maximum(worst, 1.0), worst)
             hull = np.einsum("pij,hj->phi", T[:, k, :3, :3], prior.hull) + T[:, k, None, :3, 3]
             worst = np.maximum(worst, -(hull @ nrm + self.plane.offset).min(axis=1))
         for a in range(K):
             for b in range(K):
-                if a == b:
+                if a == b or not (self._active[a] and self._active[b]):
                     continue
                 ra, rb = self.priors[a].radius, self.priors[b].radius
                 near = np.linalg.norm(T[:, a, :3, 3] - T[:, b, :3, 3], axis=1) < ra + rb
@@ -501,8 +530,11 @@ class ParticleFilter:
         best: list = [T[0].copy(), -np.inf]
         if n_search:
             per = [n_search // K + (1 if k < n_search % K else 0) for k in range(K)]
+            self._active = [False] * K
             for k in range(K):
                 T[:, :k] = best[0][None, :k]
+                self._active[k] = True
+                self._explain_away(best[0], list(range(k)))
                 # importance sampling: oversample the proposal, keep P by weight
                 cand = np.repeat(T[:1], p.oversample * P, axis=0)
                 cand[:, k] = self.propose(k, len(cand))
@@ -515,6 +547,8 @@ class ParticleFilter:
                 T, lw = self._inject_refined(T, lw, best, [k])
         else:
             T = self.initial_particles()
+        self._fg_p = None
+        self._active = [True] * K
         # joint stage: every object diffused in turn, from the per-object particle sets
         lw = self._constrained(T, self.scorer(T))
         i = int(np.argmax(lw))
@@ -528,7 +562,7 @@ class ParticleFilter:
             ca, cb = a0 + (1 - a0) * c / chunks, a0 + (1 - a0) * (c + 1) / chunks
             T, lw = self._anneal(T, lw, list(range(K)), n_c, ca, cb, best, progress, trace, True)
             T, lw = self._inject_refined(T, lw, best, None)
-            if p.swaps and K > 1 and c == 0:
+            if p.swaps and K > 1:
                 self._try_swaps(best)
                 T[np.argmin(lw)], lw[np.argmin(lw)] = best[0], best[1]
         best_T, best_lw = best
@@ -553,26 +587,45 @@ class ParticleFilter:
             best[0], best[1] = refined[i].copy(), float(sc[i])
         return T, lw
 
+    def _bottom_top(self, k: int, T: np.ndarray) -> tuple[float, float]:
+        """Heights [m] of object k's lowest and highest points above the plane in scene T (K, 4, 4)."""
+        h = self.plane.height(self.priors[k].hull @ T[k, :3, :3].T + T[k, :3, 3])
+        return float(h.min()), float(h.max())
+
     def _try_swaps(self, best: list) -> None:
         """For each pair of objects, exchange their places, search each one's orientation there
-        (the others fixed, the partner hidden), ICP both, and keep the exchange if it scores better."""
+        (resting on a face: the one taking the lower place on the table, the other on top of it if
+        its place was stacked), ICP both, and keep the exchange if it scores better."""
         K = len(self.names)
         M = self.params.particles
         for a in range(K):
             for b in range(a + 1, K):
                 T = best[0].copy()
                 ca, cb = T[a, :3, 3].copy(), T[b, :3, 3].copy()
-                for k, at in ((a, cb), (b, ca)):
-                    cand = np.repeat(T[None], M, axis=0)
+                (ba, _), (bb, _) = self._bottom_top(a, T), self._bottom_top(b, T)
+                # (object, its new place, that place's old bottom height), lower place first
+                moves = [(a, cb, bb), (b, ca, ba)]
+                if ba < bb:
+                    moves.reverse()
+                first = moves[0][0]
+                for step, (k, at, bottom) in enumerate(moves):
                     other = b if k == a else a
-                    if k == a:
-                        cand[:, other, 0, 3] += 50.0  # hide the partner while placing the first
-                    cand[:, k] = self.propose(k, M, at=at)
+                    cand = np.repeat(T[None], M, axis=0)
+                    if step == 0:
+                        cand[:, other, 0, 3] += 50.0  # park the partner out of view while placing the first
+                        self._active[other] = False
+                        bottom = max(bottom, 0.0)
+                    elif bottom > 0.01:  # a stacked place: on top of the first
+                        bottom = self._bottom_top(first, T)[1]
+                    cand[:, k] = self.propose(k, M, at=at, bottom=bottom)
                     sc = self._constrained(cand, self.scorer(cand))
+                    self._active[other] = True
                     top = np.argsort(-sc)[:3]
                     refined = np.stack([self.icp(cand[i], movable=[k], iterations=10) for i in top])
-                    sr = self.scorer(refined)
-                    T = refined[int(np.argmax(sr))]
+                    self._active[other] = step > 0
+                    sr = self._constrained(refined, self.scorer(refined))
+                    self._active[other] = True
+                    T = refined[int(np.argmax(sr))]  # at step 0 the partner is still parked: it moves next
                 T = self.icp(T, movable=[a, b])
                 sc = float(self._constrained(T[None], self.scorer(T[None]))[0])
                 if sc > best[1]:
