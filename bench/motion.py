@@ -8,6 +8,10 @@ percentile over all queries (a failure counts as the time it took), the success 
 time apart.
 
     .venv/bin/python -m bench.motion [--queries 50] [--seed 0] [--planner RRTConnect] [--time-limit 1]
+        [--variants NAME ...]
+
+The versions in VARIANTS run one after another on each query, each with a fresh CollisionChecker
+and MotionPlanner built outside the timed call (robot-only set-up: loading shapes, pair tables).
 """
 
 from __future__ import annotations
@@ -53,12 +57,37 @@ def pregrasp(obj: SceneObject, height: float, rng: np.random.Generator) -> Pose:
     return Pose.from_rt(R, p)
 
 
-def run(queries: int, seed: int, planner: str, time_limit: float) -> dict:
+VARIANTS = {
+    # name: (MotionPlanner keyword arguments, plan keyword arguments)
+    "search only": ({"hubs": np.zeros((0, 8))}, {}),
+    "hubs": ({}, {}),
+}
+
+
+def _summary(plan_times, ok, durations) -> dict:
+    t = np.array(plan_times)
+    return {
+        "queries": len(t),
+        "solved_within_limit": float(np.mean(ok)),
+        "median_s": float(np.median(t)),
+        "p95_s": float(np.percentile(t, 95)),
+        "max_s": float(np.max(t)),
+        "trajectory_duration_median_s": float(np.median(durations)) if durations else float("nan"),
+    }
+
+
+def run(queries: int, seed: int, planner: str, time_limit: float, variants: list[str] | None = None) -> dict:
+    """{variant: summary} with the variants run one after another on each query (interleaved, so
+    the machine's load affects them alike); plus "ik_median_s" and "ik_failures"."""
     from execution.collision import CollisionChecker
     from execution.fetch import TUCK
     from execution.motion import MotionPlanner
 
-    plan_times, ik_times, ok, ik_fail, durations = [], [], [], 0, []
+    variants = variants or list(VARIANTS)
+    times = {v: [] for v in variants}
+    oks = {v: [] for v in variants}
+    durations = {v: [] for v in variants}
+    ik_times, ik_fail = [], 0
     for i in range(queries):
         rng = np.random.default_rng([seed, i])
         scene, objects = cluttered_table(rng)
@@ -77,26 +106,24 @@ def run(queries: int, seed: int, planner: str, time_limit: float) -> dict:
                 break
         if q_goal is None:
             continue
-        t0 = time.perf_counter()
-        try:
-            traj = mp.plan(TUCK, q_goal, planner=planner, time_limit=time_limit)
-            solved = True
-            durations.append(traj.duration)
-        except GoalsceneError:
-            solved = False
-        plan_times.append(time.perf_counter() - t0)
-        ok.append(solved and plan_times[-1] <= time_limit)
-    t = np.array(plan_times)
-    return {
-        "queries": len(t),
-        "solved_within_limit": float(np.mean(ok)),
-        "median_s": float(np.median(t)),
-        "p95_s": float(np.percentile(t, 95)),
-        "max_s": float(np.max(t)),
-        "ik_median_s": float(np.median(ik_times)),
-        "ik_failures": ik_fail,
-        "trajectory_duration_median_s": float(np.median(durations)) if durations else float("nan"),
-    }
+        for v in variants:
+            mp_kwargs, plan_kwargs = VARIANTS[v]
+            # a fresh checker per variant: nothing scene-dependent carries over between plans
+            t0 = time.perf_counter()
+            try:
+                mpv = MotionPlanner(CollisionChecker(scene=scene), **mp_kwargs)
+                t0 = time.perf_counter()
+                traj = mpv.plan(TUCK, q_goal, planner=planner, time_limit=time_limit, **plan_kwargs)
+                solved = True
+                durations[v].append(traj.duration)
+            except GoalsceneError:
+                solved = False
+            times[v].append(time.perf_counter() - t0)
+            oks[v].append(solved and times[v][-1] <= time_limit)
+    out = {v: _summary(times[v], oks[v], durations[v]) for v in variants}
+    out["ik_median_s"] = float(np.median(ik_times))
+    out["ik_failures"] = ik_fail
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -105,14 +132,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--planner", default="RRTConnect")
     parser.add_argument("--time-limit", type=float, default=1.0)
+    parser.add_argument("--variants", nargs="+", choices=list(VARIANTS), default=None,
+                        help="planner versions to compare, interleaved per query (default: all)")
     args = parser.parse_args(argv)
-    r = run(args.queries, args.seed, args.planner, args.time_limit)
-    print(f"{args.planner}, {r['queries']} queries (seed {args.seed}), limit {args.time_limit:g} s")
-    print(f"  planning time: median {1e3 * r['median_s']:.1f} ms, p95 {1e3 * r['p95_s']:.1f} ms, "
-          f"max {1e3 * r['max_s']:.1f} ms")
-    print(f"  solved within the limit: {100 * r['solved_within_limit']:.0f} %")
-    print(f"  IK (collision-checked): median {1e3 * r['ik_median_s']:.1f} ms, {r['ik_failures']} failed poses")
-    print(f"  trajectory duration: median {r['trajectory_duration_median_s']:.2f} s")
+    r = run(args.queries, args.seed, args.planner, args.time_limit, args.variants)
+    print(f"{args.planner}, seed {args.seed}, limit {args.time_limit:g} s; IK (collision-checked, not "
+          f"counted): median {1e3 * r['ik_median_s']:.1f} ms, {r['ik_failures']} failed poses")
+    for v in args.variants or VARIANTS:
+        s = r[v]
+        print(f"  {v:>24}: {s['queries']} queries, median {1e3 * s['median_s']:.1f} ms, "
+              f"p95 {1e3 * s['p95_s']:.1f} ms, max {1e3 * s['max_s']:.1f} ms, "
+              f"solved within the limit {100 * s['solved_within_limit']:.0f} %, "
+              f"trajectory {s['trajectory_duration_median_s']:.2f} s")
     return 0
 
 

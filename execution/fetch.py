@@ -39,6 +39,17 @@ RGB_OPTICAL_FRAME = "head_camera_rgb_optical_frame"
 TUCK = np.array([0.05, 1.32, 1.40, -0.2, 1.72, 0.0, 1.66, 0.0])
 TUCK.setflags(write=False)
 
+# Hub configurations with the arm raised clear of the body, each a straight, collision-free move
+# from TUCK for the robot alone (the tests re-check it densely). The planner tries start -> hub ->
+# goal as two straight lines before it searches: from the cramped tuck most table-top pre-grasps
+# are one straight line from the first hub. Found by a seeded greedy cover over random
+# configurations (pre-grasps of `bench.motion` seed 1, not the benchmark's seed 0).
+READY = np.array([
+    [0.341, 1.499, -0.862, -0.061, 1.221, -2.036, -0.145, -1.768],
+    [0.368, 0.905, -0.793, -1.849, 2.101, -1.316, 0.175, 1.911],
+])
+READY.setflags(write=False)
+
 # MoveIt's time-parameterisation limits, arm_with_torso order [m/s or rad/s], [m/s^2 or rad/s^2].
 VELOCITY_LIMITS = np.array([0.1, 1.256, 1.0, 1.57, 1.5, 1.57, 2.26, 2.26])
 ACCELERATION_LIMITS = np.array([0.5, 1.5, 1.0, 1.5, 1.5, 1.5, 2.5, 2.5])

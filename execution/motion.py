@@ -17,7 +17,7 @@ import numpy as np
 from domain.errors import MotionError, PlanningTimeoutError, UnknownChoiceError, choices_message
 from domain.types import JointTrajectory, Pose
 from execution.collision import CollisionChecker
-from execution.fetch import GRIPPER_FRAME
+from execution.fetch import GRIPPER_FRAME, READY
 from execution.kinematics import Kinematics
 from execution.timing import time_parameterize
 
@@ -82,8 +82,13 @@ class MotionPlanner:
     """Plans arm_with_torso (8,) motions for one `CollisionChecker` world (which may change between
     calls: attach, detach, add objects)."""
 
-    def __init__(self, checker: CollisionChecker, kinematics: Kinematics | None = None) -> None:
+    def __init__(
+        self, checker: CollisionChecker, kinematics: Kinematics | None = None, hubs: np.ndarray = READY
+    ) -> None:
+        """`hubs` (H, 8): configurations tried as the middle of a two-segment straight path
+        before searching (default READY; an empty (0, 8) array turns this off)."""
         self.checker = checker
+        self.hubs = np.asarray(hubs, dtype=float).reshape(-1, 8)
         self.fetch = checker.fetch
         self.kinematics = kinematics or Kinematics(self.fetch, checker.q_rest)
 
@@ -122,6 +127,10 @@ class MotionPlanner:
             s = np.arange(1, n + 1)[:, None] / n
             out.append(q0 + s * (q1 - q0))
         return np.concatenate(out)
+
+    def passes(self, path: np.ndarray) -> bool:
+        """Whether every dense state of `path` (N, 8) is in limits and collision-free."""
+        return self.checker.all_valid(self.dense_states(path)) < 0
 
     def validate(self, path: np.ndarray) -> None:
         """Raise MotionError unless every dense state of `path` (N, 8) is in limits and collision-free."""
@@ -163,6 +172,9 @@ class MotionPlanner:
     ) -> JointTrajectory:
         """A collision-free timed motion from `q_start` to `q_goal` (8,) with the named OMPL planner.
 
+        Tried in order: the straight line, then start -> hub -> goal through each of `self.hubs`,
+        then the OMPL search, from the first hub reached by a straight line if any, else from the start.
+
         `time_limit` [s] bounds the search and the simplification (at most `simplify_time` [s]);
         the final dense re-check and timing run after it. `resolution` is OMPL's state-check
         spacing as a fraction of the space's extent (halved on each retry after a failed dense
@@ -179,12 +191,18 @@ class MotionPlanner:
         q_goal = self._check_endpoint(q_goal, "goal configuration")
         ou.setLogLevel(ou.LOG_WARN)
         n = len(q_start)
-        # the straight line is tried first: most short moves need no search
-        try:
-            self.validate(np.array([q_start, q_goal]))
+        # straight lines first: most short moves need no search, and from the cramped tuck most
+        # pre-grasps are two straight lines through a hub (READY); the search starts from the
+        # first hub reached, out of the cramped region
+        if self.passes(np.array([q_start, q_goal])):
             return self._trajectory(np.array([q_start, q_goal]))
-        except MotionError:
-            pass
+        q_from = q_start
+        for hub in self.hubs:
+            if self.passes(np.array([q_start, hub])):
+                if self.passes(np.array([hub, q_goal])):
+                    return self._trajectory(np.array([q_start, hub, q_goal]))
+                if q_from is q_start:
+                    q_from = hub
         last_error = None
         while True:
             remaining = deadline - time.perf_counter()
@@ -211,7 +229,7 @@ class MotionPlanner:
             ss.setPlanner(engine)
             start, goal = space.allocState(), space.allocState()
             for i in range(n):
-                start[i], goal[i] = float(q_start[i]), float(q_goal[i])
+                start[i], goal[i] = float(q_from[i]), float(q_goal[i])
             ss.setStartAndGoalStates(start, goal)
             ss.solve(remaining)
             if not ss.haveExactSolutionPath():
@@ -220,7 +238,9 @@ class MotionPlanner:
                 ss.simplifySolution(max(1e-3, min(simplify_time, 0.5 * (deadline - time.perf_counter()))))
             p = ss.getSolutionPath()
             path = np.array([[p.getState(k)[i] for i in range(n)] for k in range(p.getStateCount())])
-            path[0], path[-1] = q_start, q_goal
+            path[0], path[-1] = q_from, q_goal
+            if q_from is not q_start:
+                path = np.concatenate([q_start[None], path])
             try:
                 self.validate(path)
                 return self._trajectory(path)
