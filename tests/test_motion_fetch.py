@@ -6,7 +6,7 @@ import pytest
 from domain.errors import GoalsceneError, MotionError, UnknownChoiceError
 from domain.types import Geometry, ObjectRole, Pose, Scene, SceneObject, ShapeKind
 from execution.collision import CollisionChecker
-from execution.fetch import TUCK
+from execution.fetch import READY, TUCK
 from execution.motion import MotionPlanner, planner_names
 from execution.timing import segment_profile, time_parameterize
 
@@ -62,6 +62,81 @@ def test_plan_from_tuck_to_a_pregrasp_is_collision_free_and_timed():
         independent_recheck(checker, traj.positions)
         assert_within_limits(traj, checker.fetch)
     assert solved >= 2
+
+
+def test_ready_hubs_are_straight_collision_free_moves_from_tuck():
+    """The canned untuck: each hub is one straight move from TUCK for the robot alone, under the
+    planner's dense re-check and the independent 0.25 degree single-state one."""
+    checker = CollisionChecker()
+    mp = MotionPlanner(checker)
+    for hub in READY:
+        assert checker.is_valid(hub)
+        assert mp.passes(np.array([TUCK, hub]))
+        independent_recheck(checker, np.array([TUCK, hub]))
+
+
+def test_plan_goes_through_a_hub_when_the_straight_line_is_blocked():
+    checker = CollisionChecker(scene=tabletop())
+    mp = MotionPlanner(checker)
+    q_goal = mp.kinematics.solve_ik(Pose.from_rt(DOWN, (0.75, 0.2, 1.0)), np.random.default_rng(2),
+                                    accept=checker.is_valid)
+    assert not mp.passes(np.array([TUCK, q_goal]))
+    traj = mp.plan(TUCK, q_goal)
+    assert any(np.min(np.max(np.abs(traj.positions - h), axis=1)) < 1e-12 for h in READY)
+    independent_recheck(checker, traj.positions)
+    assert_within_limits(traj, checker.fetch)
+
+
+def blocked_hubs_scene() -> Scene:
+    """tabletop() plus a ball where each hub puts the gripper, so no hub route is free."""
+    from execution.kinematics import Kinematics
+
+    kin = Kinematics()
+    balls = tuple(SceneObject(f"ball{k}", ObjectRole.SURFACE, Geometry(ShapeKind.SPHERE, (0.08,)),
+                              Pose.from_xyz_rpy(tuple(kin.forward(h).translation)))
+                  for k, h in enumerate(READY))
+    return Scene(tabletop().objects + balls)
+
+
+@pytest.mark.parametrize("hubs", ["blocked", "none"])
+def test_search_from_tuck_when_no_hub_route_is_free(hubs):
+    if hubs == "blocked":
+        checker = CollisionChecker(scene=blocked_hubs_scene())
+        assert not any(checker.is_valid(h) for h in READY)
+        mp = MotionPlanner(checker)
+    else:
+        checker = CollisionChecker(scene=tabletop())
+        mp = MotionPlanner(checker, hubs=np.zeros((0, 8)))
+    q_goal = mp.kinematics.solve_ik(Pose.from_rt(DOWN, (0.75, 0.2, 1.0)), np.random.default_rng(2),
+                                    accept=checker.is_valid)
+    solved = 0
+    for _ in range(3):
+        try:
+            traj = mp.plan(TUCK, q_goal, time_limit=3.0)
+        except GoalsceneError:
+            continue
+        solved += 1
+        assert all(np.min(np.max(np.abs(traj.positions - h), axis=1)) > 1e-3 for h in READY)
+        independent_recheck(checker, traj.positions)
+        np.testing.assert_allclose(traj.positions[[0, -1]], [TUCK, q_goal])
+    assert solved >= 2
+
+
+def test_search_starts_from_the_hub_when_only_its_second_leg_is_blocked():
+    from execution.kinematics import Kinematics
+
+    rng = np.random.default_rng(2)
+    q_goal = MotionPlanner(CollisionChecker(scene=tabletop())).kinematics.solve_ik(
+        Pose.from_rt(DOWN, (0.75, 0.2, 1.0)), rng, accept=CollisionChecker(scene=tabletop()).is_valid)
+    hub = READY[0]
+    mid = Kinematics().forward(0.5 * (hub + q_goal)).translation
+    ball = SceneObject("ball", ObjectRole.SURFACE, Geometry(ShapeKind.SPHERE, (0.05,)), Pose.from_xyz_rpy(tuple(mid)))
+    checker = CollisionChecker(scene=Scene(tabletop().objects + (ball,)))
+    mp = MotionPlanner(checker, hubs=hub[None])
+    assert mp.passes(np.array([TUCK, hub])) and not mp.passes(np.array([hub, q_goal]))
+    traj = mp.plan(TUCK, q_goal, time_limit=3.0)
+    assert np.min(np.max(np.abs(traj.positions - hub), axis=1)) < 1e-12
+    independent_recheck(checker, traj.positions)
 
 
 def test_straight_moves_skip_the_search_and_other_planners_by_name():
