@@ -296,6 +296,8 @@ class CollisionChecker:
         self._lo = np.array([e.lo for e in self._env]).reshape(-1, 3)
         self._hi = np.array([e.hi for e in self._env]).reshape(-1, 3)
         self._env_centre, self._env_half = (self._lo + self._hi) / 2, (self._hi - self._lo) / 2
+        self._env_lo = self._lo.min(0) if len(self._env) else np.zeros(3)  # (3,) the whole scene's AABB
+        self._env_hi = self._hi.max(0) if len(self._env) else np.zeros(3)
         allowed = np.zeros((len(shapes), len(self._env)), dtype=bool)
         for i, s in enumerate(shapes):
             for j, e in enumerate(self._env):
@@ -422,9 +424,14 @@ class CollisionChecker:
         half = np.einsum("bgij,gj->bgi", np.abs(R), self._box_half)
         events = []
         if len(env):
-            gap = np.abs(centre[:, :, None, :] - self._env_centre[None, None]) - half[:, :, None, :]
-            close = np.all(gap <= self._env_half[None, None], axis=3) & ~self._env_allowed[None]
-            b, i, j = np.nonzero(close)
+            # boxes touching the scene's overall box first, then those against each object's box
+            near = np.all((centre + half >= self._env_lo) & (centre - half <= self._env_hi), axis=2)
+            b, i = np.nonzero(near)
+            c, h = centre[b, i], half[b, i]  # (K, 3)
+            close = np.all(np.abs(c[:, None] - self._env_centre[None]) <= h[:, None] + self._env_half[None], axis=2)
+            close &= ~self._env_allowed[i]
+            k, j = np.nonzero(close)
+            b, i = b[k], i[k]
             events.append(np.stack([b, i, j, np.zeros_like(b)], axis=1))
         if len(self._pi):
             pi, pj = self._pi, self._pj

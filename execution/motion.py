@@ -129,8 +129,12 @@ class MotionPlanner:
         return np.concatenate(out)
 
     def passes(self, path: np.ndarray) -> bool:
-        """Whether every dense state of `path` (N, 8) is in limits and collision-free."""
-        return self.checker.all_valid(self.dense_states(path)) < 0
+        """Whether every dense state of `path` (N, 8) is in limits and collision-free; every 8th
+        state is checked first, so that a blocked path fails fast."""
+        dense = self.dense_states(path)
+        coarse = np.zeros(len(dense), dtype=bool)
+        coarse[7::8] = True
+        return self.checker.all_valid(dense[coarse]) < 0 and self.checker.all_valid(dense[~coarse]) < 0
 
     def validate(self, path: np.ndarray) -> None:
         """Raise MotionError unless every dense state of `path` (N, 8) is in limits and collision-free."""
