@@ -115,6 +115,42 @@ def test_batched_checks_agree_with_single_checks():
     assert c.all_valid(free) == -1
 
 
+def brute_force_in_collision(c: CollisionChecker, q) -> bool:
+    """The reference: fcl.collide on every checked pair (robot-scene and enabled robot-robot), no culling."""
+    import fcl
+
+    c._forward(q)
+    T = c._placements()
+    for k, s in enumerate(c._shapes):
+        s.obj.setTransform(fcl.Transform(T[k, :3, :3], T[k, :3, 3]))
+    for i in range(len(c._shapes)):
+        for j, e in enumerate(c._env):
+            if not c._env_allowed[i, j] and fcl.collide(c._shapes[i].obj, e.obj, fcl.CollisionRequest(),
+                                                        fcl.CollisionResult()):
+                return True
+    return any(fcl.collide(c._shapes[i].obj, c._shapes[j].obj, fcl.CollisionRequest(), fcl.CollisionResult())
+               for i, j in zip(c._pi, c._pj))
+
+
+def test_culled_batched_checks_never_call_a_colliding_state_free():
+    """Box/sphere culling against plain FCL on every pair, near the clutter and near the body."""
+    rng = np.random.default_rng(12)
+    objs = [table(0.72, x=0.8)]
+    for i in range(8):
+        objs.append(SceneObject(f"cyl{i}", ObjectRole.MOVABLE, Geometry(ShapeKind.CYLINDER, (0.03, 0.15)),
+                                Pose.from_xyz_rpy((rng.uniform(0.5, 0.9), rng.uniform(-0.4, 0.4), 0.795))))
+    c = CollisionChecker(scene=Scene(tuple(objs)))
+    c.allow("*", "cyl0")
+    Q = np.concatenate([rng.uniform(c.fetch.lower, c.fetch.upper, (300, 8)),
+                        TUCK + rng.normal(0, 0.3, (200, 8))])  # around the cramped tuck
+    Q = np.clip(Q, c.fetch.lower, c.fetch.upper)
+    ref = np.array([brute_force_in_collision(c, q) for q in Q])
+    assert 0.1 < ref.mean() < 0.9
+    batched = np.array([c.first_colliding(q[None]) == 0 for q in Q])
+    np.testing.assert_array_equal(batched, ref)
+    np.testing.assert_array_equal([c.in_collision(q) for q in Q], ref)
+
+
 def test_stored_pairs_file_is_consistent():
     fetch = load_fetch()
     doc = json.loads(COLLISION_PAIRS_PATH.read_text())
