@@ -53,6 +53,8 @@ class FilterParams:
     resting_fraction: initial orientations resting on a box face (the rest uniform on SO(3));
     reseed: the chance, decaying to 0 at half time, that a diffused object is drawn afresh;
     min_object_height: a cluster of points above the plane lower than this [m] is not an object;
+    min_visible: the least share of an object's camera-facing surface not hidden behind the
+    observed depth (the expected objects are in view: none may hide wholly behind another);
     penetration: tolerated sinking [m] into the table or another object;
     refine_top: how many of the best distinct hypotheses ICP refines (0: none);
     search_fraction: the share of the iterations spent on the per-object search;
@@ -76,6 +78,7 @@ class FilterParams:
     foreground_height: float = 0.008
     cluster_radius: float = 0.012
     min_object_height: float = 0.025
+    min_visible: float = 0.1
     penetration: float = 0.01
     constraints: bool = True
     refine_top: int = 4
@@ -161,7 +164,8 @@ class ShapePrior:
         obb = mesh.bounding_box_oriented.primitive
         R = np.asarray(obb.transform)[:3, :3]
         self.face_axes = np.concatenate([R.T, -R.T])  # (6, 3) model-frame directions to point down
-        self.probe = self.points[rng.choice(len(self.points), min(200, len(self.points)), replace=False)]
+        pick = rng.choice(len(self.points), min(200, len(self.points)), replace=False)
+        self.probe, self.probe_normals = self.points[pick], self.normals[pick]
         self._sdf_grid(mesh, sdf_cells)
 
     def _sdf_grid(self, mesh, cells: int) -> None:
@@ -421,6 +425,7 @@ class ParticleFilter:
             u, v = kin.fx * c[:, 0] / z + kin.cx, kin.fy * c[:, 1] / z + kin.cy
             out = (c[:, 2] <= 0) | (u < 0) | (u > kin.width) | (v < 0) | (v > kin.height)
             worst = np.where(out, np.maximum(worst, 1.0), worst)
+            worst = np.where(self._visible_fraction(k, T[:, k]) < self.params.min_visible, np.maximum(worst, 1.0), worst)
             hull = np.einsum("pij,hj->phi", T[:, k, :3, :3], prior.hull) + T[:, k, None, :3, 3]
             worst = np.maximum(worst, -(hull @ nrm + self.plane.offset).min(axis=1))
         for a in range(K):
@@ -437,6 +442,23 @@ class ParticleFilter:
                 depth = -self.priors[a].signed_distance(local).min(axis=1)
                 worst[near] = np.maximum(worst[near], depth)
         return np.maximum(worst - self.params.penetration, 0.0)
+
+    def _visible_fraction(self, k: int, T: np.ndarray) -> np.ndarray:
+        """Per pose (P,) of object k, the fraction of its camera-facing probe points that the
+        observed depth does not hide (an observed surface more than 1.5 cm in front of them);
+        0 where no probe point lands on a valid reading."""
+        prior, kin, D = self.priors[k], self.frame.intrinsics, self.frame.depth
+        x = np.einsum("pij,mj->pmi", T[:, :3, :3], prior.probe) + T[:, None, :3, 3]
+        n = np.einsum("pij,mj->pmi", T[:, :3, :3], prior.probe_normals)
+        facing = np.einsum("pmi,pmi->pm", n, x) < 0
+        z = np.maximum(x[..., 2], 1e-6)
+        u = np.rint(kin.fx * x[..., 0] / z + kin.cx).astype(np.int64)
+        v = np.rint(kin.fy * x[..., 1] / z + kin.cy).astype(np.int64)
+        inside = (x[..., 2] > 0) & (u >= 0) & (u < kin.width) & (v >= 0) & (v < kin.height)
+        d = np.where(inside, D[np.clip(v, 0, kin.height - 1), np.clip(u, 0, kin.width - 1)], 0.0)
+        counted = facing & inside & (d > 0)
+        seen = counted & (d > x[..., 2] - 0.015)
+        return seen.sum(axis=1) / np.maximum(counted.sum(axis=1), 1)
 
     def _constrained(self, T: np.ndarray, lw: np.ndarray) -> np.ndarray:
         if not self.params.constraints:
@@ -531,10 +553,13 @@ class ParticleFilter:
         if n_search:
             per = [n_search // K + (1 if k < n_search % K else 0) for k in range(K)]
             self._active = [False] * K
-            for k in range(K):
-                T[:, :k] = best[0][None, :k]
+            # largest first: a small object placed first fits inside a large one's points
+            order = sorted(range(K), key=lambda j: -self.priors[j].radius)
+            for step, k in enumerate(order):
+                placed = order[:step]
+                T[:, placed] = best[0][None, placed]
                 self._active[k] = True
-                self._explain_away(best[0], list(range(k)))
+                self._explain_away(best[0], placed)
                 # importance sampling: oversample the proposal, keep P by weight
                 cand = np.repeat(T[:1], p.oversample * P, axis=0)
                 cand[:, k] = self.propose(k, len(cand))
@@ -543,7 +568,7 @@ class ParticleFilter:
                 best = [cand[i].copy(), float(lwc[i])]
                 idx = systematic_resample(normalized_weights(self._lambda(lwc, p.ess_start) * lwc), self.rng, P)
                 T, lw = cand[idx], lwc[idx]
-                T, lw = self._anneal(T, lw, [k], per[k], 0.0, 0.6, best, progress, trace, False)
+                T, lw = self._anneal(T, lw, [k], per[step], 0.0, 0.6, best, progress, trace, False)
                 T, lw = self._inject_refined(T, lw, best, [k])
         else:
             T = self.initial_particles()

@@ -243,6 +243,7 @@ def synthetic_frame(
     n_objects: int | None = None,
     intrinsics: CameraIntrinsics = PRIMESENSE,
     noise: NoiseModel = NoiseModel(),
+    min_visible: float = 0.25,
 ) -> Frame:
     """A seeded synthetic frame of 3-5 objects in contact; their meshes are written to `out_dir`.
 
@@ -259,13 +260,25 @@ def synthetic_frame(
         poses[name] = placer.place(name, mesh, mode)
     centre = np.mean([T[:3, 3] for T in poses.values()], axis=0)
     centre[2] = 0.03
-    az, el, dist = rng.uniform(0, 2 * np.pi), np.radians(rng.uniform(35, 65)), rng.uniform(0.6, 0.85)
-    eye = centre + dist * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
-    T_wc = _look_at(eye, centre + np.array([*rng.normal(size=2) * 0.01, 0.0]))
     world = [(m.vertices @ poses[n][:3, :3].T + poses[n][:3, 3], m.faces) for n, m in pool.items()]
     table = np.array([[-1.5, -1.5, 0], [1.5, -1.5, 0], [1.5, 1.5, 0], [-1.5, 1.5, 0]]) + [centre[0], centre[1], 0]
     world.append((table, np.array([[0, 1, 2], [0, 2, 3]])))
-    clean, ids = render_depth(world, intrinsics, T_wc)
+    # a view from which every object shows at least `min_visible` of its unoccluded silhouette
+    # (an object wholly hidden by another cannot be estimated by anyone); else the best of 20 tries
+    best = None
+    for _ in range(20):
+        az, el, dist = rng.uniform(0, 2 * np.pi), np.radians(rng.uniform(35, 65)), rng.uniform(0.6, 0.85)
+        eye = centre + dist * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+        T_wc = _look_at(eye, centre + np.array([*rng.normal(size=2) * 0.01, 0.0]))
+        clean, ids = render_depth(world, intrinsics, T_wc)
+        seen = np.bincount(ids[ids >= 0], minlength=len(world))[: len(pool)]
+        alone = np.array([np.count_nonzero(render_depth([w], intrinsics, T_wc)[1] >= 0) for w in world[: len(pool)]])
+        frac = float(np.min(seen / np.maximum(alone, 1)))
+        if best is None or frac > best[0]:
+            best = (frac, T_wc, clean, ids)
+        if frac >= min_visible:
+            break
+    _, T_wc, clean, ids = best
     depth = degrade(clean, ids, len(pool), rng, noise)
     paths = {}
     for name, mesh in pool.items():
