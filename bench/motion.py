@@ -60,7 +60,9 @@ def pregrasp(obj: SceneObject, height: float, rng: np.random.Generator) -> Pose:
 VARIANTS = {
     # name: (MotionPlanner keyword arguments, plan keyword arguments)
     "search only": ({"hubs": np.zeros((0, 8))}, {}),
+    "search only, coarse": ({"hubs": np.zeros((0, 8))}, {"resolution": 0.012}),
     "hubs": ({}, {}),
+    "hubs, coarse search": ({}, {"resolution": 0.012}),
 }
 
 
@@ -85,6 +87,7 @@ def run(queries: int, seed: int, planner: str, time_limit: float, variants: list
 
     variants = variants or list(VARIANTS)
     times = {v: [] for v in variants}
+    setup = []
     oks = {v: [] for v in variants}
     durations = {v: [] for v in variants}
     ik_times, ik_fail = [], 0
@@ -112,6 +115,7 @@ def run(queries: int, seed: int, planner: str, time_limit: float, variants: list
             t0 = time.perf_counter()
             try:
                 mpv = MotionPlanner(CollisionChecker(scene=scene), **mp_kwargs)
+                setup.append(time.perf_counter() - t0)
                 t0 = time.perf_counter()
                 traj = mpv.plan(TUCK, q_goal, planner=planner, time_limit=time_limit, **plan_kwargs)
                 solved = True
@@ -123,6 +127,7 @@ def run(queries: int, seed: int, planner: str, time_limit: float, variants: list
     out = {v: _summary(times[v], oks[v], durations[v]) for v in variants}
     out["ik_median_s"] = float(np.median(ik_times))
     out["ik_failures"] = ik_fail
+    out["setup_median_s"] = float(np.median(setup))
     return out
 
 
@@ -137,7 +142,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     r = run(args.queries, args.seed, args.planner, args.time_limit, args.variants)
     print(f"{args.planner}, seed {args.seed}, limit {args.time_limit:g} s; IK (collision-checked, not "
-          f"counted): median {1e3 * r['ik_median_s']:.1f} ms, {r['ik_failures']} failed poses")
+          f"counted): median {1e3 * r['ik_median_s']:.1f} ms, {r['ik_failures']} failed poses; set-up "
+          f"(CollisionChecker + MotionPlanner, not counted): median {1e3 * r['setup_median_s']:.1f} ms")
     for v in args.variants or VARIANTS:
         s = r[v]
         print(f"  {v:>24}: {s['queries']} queries, median {1e3 * s['median_s']:.1f} ms, "

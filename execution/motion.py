@@ -1,5 +1,10 @@
 """Collision-free arm_with_torso motions: OMPL joint-space planning and straight Cartesian moves.
 
+A plan tries straight lines before searching: start -> goal, then start -> hub -> goal through fixed
+hub configurations (`execution.fetch.READY`, the arm raised clear of the body); the OMPL search, if
+needed, starts from the first hub reached. From the cramped tuck this turns most table-top queries
+into two straight-line checks (see bench/NOTES.md, "Arm motions").
+
 Every path is re-validated densely before it is returned — joint limits and collisions at states
 no more than 1 degree of any joint and 1 cm of travel of any robot point (the held object included)
 apart — and then time-parameterised (`execution.timing`). A path that fails the re-check is never
