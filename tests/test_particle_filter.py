@@ -1,0 +1,138 @@
+"""The scene particle filter: its pieces against references, its search with a scorer we can
+compute by hand, and its convergence on a small synthetic scene with the Warp CPU likelihood."""
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from domain.types import Pose
+from perception.frames import load_meshes
+from perception.metrics import add_s, model_points
+from perception.particle_filter import (
+    FilterParams,
+    ParticleFilter,
+    ParticleFilterEstimator,
+    ShapePrior,
+    downsample_depth,
+    exp_so3,
+    random_rotations,
+    rotation_angle,
+)
+from perception.synthetic import PRIMESENSE, synthetic_frame
+
+SMALL = PRIMESENSE.scaled(0.5)
+YCBV = "/work/shared/data/ycbv/000001"
+
+
+def test_exp_so3_matches_scipy():
+    w = np.random.default_rng(0).normal(size=(50, 3))
+    w[0] = 0.0
+    assert np.allclose(exp_so3(w), Rotation.from_rotvec(w).as_matrix(), atol=1e-12)
+
+
+def test_random_rotations_are_uniform_rotations():
+    R = random_rotations(20000, np.random.default_rng(1))
+    assert np.allclose(R @ R.transpose(0, 2, 1), np.eye(3), atol=1e-9)
+    assert np.allclose(np.linalg.det(R), 1.0)
+    # Haar measure: E[R] = 0 and the angle density is (1 - cos t) / pi, mean pi/2 + 2/pi
+    assert np.abs(R.mean(axis=0)).max() < 0.02
+    ang = rotation_angle(R, np.eye(3)[None])
+    assert abs(ang.mean() - (np.pi / 2 + 2 / np.pi)) < 0.02
+
+
+def test_shape_prior_signed_distance_of_a_box():
+    box = trimesh.creation.box(extents=[0.1, 0.06, 0.04])
+    prior = ShapePrior(box, np.random.default_rng(0))
+    d = prior.signed_distance(np.array([[0.0, 0, 0], [0.04, 0, 0], [0.0, 0, 0.026], [0.3, 0, 0]]))
+    # centre: 2 cm inside (half the smallest extent); 1 cm inside the x face; 6 mm above the top
+    assert -0.025 < d[0] < -0.015 and -0.015 < d[1] < -0.005 and 0.0 < d[2] < 0.011 and d[3] > 0
+    assert np.isclose(prior.radius, np.linalg.norm([0.05, 0.03, 0.02]))
+
+
+def test_downsample_depth_takes_the_median_of_valid_readings():
+    d = np.zeros((4, 4), np.float32)
+    d[:2, :2] = [[1.0, 2.0], [0.0, 6.0]]
+    out, f = downsample_depth(d, 0.5)
+    assert f == 0.5 and out[0, 0] == 2.0 and out[1, 1] == 0.0
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    f = synthetic_frame(np.random.default_rng(1), tmp_path_factory.mktemp("pf"), n_objects=2, intrinsics=SMALL)
+    names = list(f.ground_truth)
+    return f, names, load_meshes(f, names)
+
+
+def _pose_cost(target: np.ndarray):
+    """A scorer we can compute by hand: minus the squared pose error to `target` (K, 4, 4)."""
+
+    def score(T: np.ndarray) -> np.ndarray:
+        dt = np.linalg.norm(T[:, :, :3, 3] - target[None, :, :3, 3], axis=2)
+        dr = rotation_angle(T[:, :, :3, :3], target[None, :, :3, :3])
+        return -1e4 * np.sum((dt / 0.01) ** 2 + (dr / 0.2) ** 2, axis=1)
+
+    return score
+
+
+def test_search_converges_with_a_scorer_computed_by_hand(scene):
+    f, names, meshes = scene
+    gt = np.stack([f.ground_truth[n].matrix for n in names])
+    params = FilterParams(particles=80, iterations=120, refine_top=0, swaps=False)
+    pf = ParticleFilter(meshes, names, f, np.random.default_rng(0), params, scorer=_pose_cost(gt))
+    res = pf.run()
+    assert len(res.trace) == 120 and np.all(np.diff(res.trace) >= 0)  # the best never gets worse
+    for k in range(2):
+        assert np.linalg.norm(res.T_camera_objects[k, :3, 3] - gt[k, :3, 3]) < 0.004
+        assert rotation_angle(res.T_camera_objects[k, :3, :3], gt[k, :3, :3]) < np.radians(6)
+
+
+def test_constraints_reject_sinking_hiding_and_interpenetration(scene):
+    f, names, meshes = scene
+    gt = np.stack([f.ground_truth[n].matrix for n in names])
+    pf = ParticleFilter(meshes, names, f, np.random.default_rng(0), FilterParams(particles=4, iterations=1),
+                        scorer=lambda T: np.zeros(len(T)))
+    assert pf.violation(gt[None])[0] == 0.0
+    sunk, merged, away = gt.copy(), gt.copy(), gt.copy()
+    sunk[0, :3, 3] -= 0.03 * pf.plane.normal  # 3 cm into the table
+    merged[1, :3, 3] = merged[0, :3, 3]  # both objects in the same place
+    away[0, :3, 3] = [5.0, 0.0, 0.6]  # out of view
+    v = pf.violation(np.stack([sunk, merged, away]))
+    assert np.all(v > 0)
+
+
+def test_icp_recovers_a_perturbed_mug(tmp_path):
+    """Multi-object ICP from 6 mm / 3.5 degrees off: the mug (curved, well constrained) comes back
+    to within 3 mm ADD-S; its box neighbour (planar faces may slide) gets no worse."""
+    ycb = load_meshes(__import__("perception.frames", fromlist=["read_frame"]).read_frame(YCBV), ["025_mug"])
+    f = synthetic_frame(np.random.default_rng(4), tmp_path, ycb_meshes=ycb, n_objects=2, intrinsics=SMALL)
+    names = list(f.ground_truth)
+    meshes = load_meshes(f, names)
+    gt = np.stack([f.ground_truth[n].matrix for n in names])
+    pf = ParticleFilter(meshes, names, f, np.random.default_rng(0), FilterParams(particles=4, iterations=1),
+                        scorer=lambda T: np.zeros(len(T)))
+    rng = np.random.default_rng(2)
+    start = gt.copy()
+    for k in range(2):
+        start[k, :3, :3] = exp_so3(rng.normal(size=3) * 0.06)[0] @ gt[k, :3, :3]
+        start[k, :3, 3] += rng.normal(size=3) * 0.006
+    out = pf.icp(start)
+    for k, n in enumerate(names):
+        pts = model_points(meshes[n])
+        before, after = add_s(start[k], gt[k], pts), add_s(out[k], gt[k], pts)
+        if n == "025_mug":
+            assert after < 0.003 and after < 0.5 * before
+        else:
+            assert after < before + 0.001
+
+
+def test_converges_on_a_small_synthetic_scene_with_the_warp_likelihood(scene):
+    """End to end on the CPU: 2 objects in contact, 320x240, 80 particles, 60 iterations."""
+    f, names, meshes = scene
+    est = ParticleFilterEstimator(particles=80, iterations=60)
+    out = est.estimate(f, names, np.random.default_rng(0))
+    for k, n in enumerate(names):
+        assert add_s(out.get(n).T_camera_object, f.ground_truth[n], model_points(meshes[n])) < 0.01
+        assert out.get(n).T_world_object.isclose(f.T_world_camera @ out.get(n).T_camera_object)
+    assert out.score == max(out.trace) and out.estimator == "particle-filter"
+    assert all(o.spread_translation >= 0 for o in out.objects)
