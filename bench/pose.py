@@ -1,0 +1,126 @@
+"""Seconds per scene and ADD-S of the particle filter, on the CPU or a GPU.
+
+    .venv/bin/python -m bench.pose                       # CPU, the real YCB-Video frame
+    .venv/bin/python -m bench.pose --device cuda:0       # GPU sweep of particles x iterations
+    .venv/bin/python -m bench.pose --synthetic 5         # also 5 synthetic scenes (needs open3d)
+
+Runs with only numpy, scipy, warp and trimesh importable (no open3d, matplotlib or tqdm): the
+support plane, normals and refinement fall back to their NumPy/SciPy paths. A warm-up run (kernel
+compilation, CUDA graph capture) is excluded from the timings. Results go to stdout and, if $OUT is
+set, to $OUT/pose_bench.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+YCBV = Path("/work/shared/data/ycbv/000001")
+CPU_CONFIGS = ((100, 150),)
+GPU_CONFIGS = ((625, 400), (300, 200), (200, 120), (100, 80))
+
+
+def _machine(device: str) -> str:
+    name = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                name = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    desc = f"{os.cpu_count()} CPUs, {name}"
+    if device.startswith("cuda"):
+        import warp as wp
+
+        desc += f"; GPU {wp.get_device(device).name}"
+    return desc
+
+
+def run_one(frame, names, meshes, device: str, particles: int, iterations: int, resolution, seed: int) -> dict:
+    from perception.metrics import add_s, model_points
+    from perception.particle_filter import ParticleFilterEstimator
+
+    est = ParticleFilterEstimator(device=device, particles=particles, iterations=iterations, resolution=resolution)
+    t = time.perf_counter()
+    out = est.estimate(frame, names, np.random.default_rng(seed))
+    wall = time.perf_counter() - t
+    errs = {n: add_s(out.get(n).T_camera_object, frame.ground_truth[n], model_points(meshes[n])) for n in names}
+    return {"particles": particles, "iterations": iterations, "seed": seed, "seconds": wall,
+            "filter_seconds": est.last_result.seconds, "add_s_mm": {n: 1000 * e for n, e in errs.items()},
+            "all_below_1cm": bool(all(e < 0.01 for e in errs.values()))}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--frame", type=Path, default=YCBV, help="a frame folder with ground truth")
+    ap.add_argument("--config", action="append", default=None, metavar="PxN",
+                    help="particles x iterations, e.g. 625x400 (repeatable; default: a sweep per device)")
+    ap.add_argument("--resolution", type=float, default=None, help="likelihood image scale (default: auto, ~140 px focal)")
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--synthetic", type=int, default=0, help="also N synthetic scenes (seed 0..N-1; needs open3d)")
+    args = ap.parse_args(argv)
+
+    from perception.frames import load_meshes, read_frame
+
+    frames = [(str(args.frame), read_frame(args.frame))]
+    if args.synthetic:
+        import tempfile
+
+        from perception.commands import synthetic_frames
+
+        tmp = tempfile.mkdtemp(prefix="bench-pose-")
+        frames += synthetic_frames(args.synthetic, 0, Path(tmp), YCBV.parent / "models")
+    if args.config:
+        configs = [tuple(int(x) for x in c.lower().split("x")) for c in args.config]
+    else:
+        configs = GPU_CONFIGS if args.device.startswith("cuda") else CPU_CONFIGS
+
+    label0, f0 = frames[0]
+    names0 = list(f0.ground_truth)
+    meshes0 = load_meshes(f0, names0)
+    run_one(f0, names0, meshes0, args.device, 20, 4, args.resolution, 0)  # warm-up: compile, capture
+
+    machine = _machine(args.device)
+    print(f"# bench.pose on {machine}, device {args.device}")
+    results = []
+    for label, frame in frames:
+        names = list(frame.ground_truth)
+        meshes = load_meshes(frame, names)
+        for P, N in configs:
+            for seed in range(args.seeds if label == label0 else 1):
+                r = run_one(frame, names, meshes, args.device, P, N, args.resolution, seed)
+                r["frame"] = label
+                results.append(r)
+                errs = " ".join(f"{n}={e:.1f}" for n, e in r["add_s_mm"].items())
+                print(f"{label:40s} P={P:4d} N={N:4d} seed={seed} {r['seconds']:7.2f} s  ADD-S [mm] {errs}"
+                      f"  {'OK' if r['all_below_1cm'] else 'MISS'}", flush=True)
+    summary = {}
+    for P, N in configs:
+        rs = [r for r in results if (r["particles"], r["iterations"]) == (P, N)]
+        per_obj = [e for r in rs for e in r["add_s_mm"].values()]
+        summary[f"{P}x{N}"] = {
+            "median_seconds": float(np.median([r["seconds"] for r in rs])),
+            "scenes_all_below_1cm": f"{sum(r['all_below_1cm'] for r in rs)}/{len(rs)}",
+            "objects_below_1cm": f"{sum(e < 10 for e in per_obj)}/{len(per_obj)}",
+        }
+        print(f"{P}x{N}: median {summary[f'{P}x{N}']['median_seconds']:.2f} s per scene, "
+              f"scenes all < 1 cm {summary[f'{P}x{N}']['scenes_all_below_1cm']}, "
+              f"objects < 1 cm {summary[f'{P}x{N}']['objects_below_1cm']}")
+    out_dir = os.environ.get("OUT")
+    if out_dir:
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        (Path(out_dir) / "pose_bench.json").write_text(
+            json.dumps({"machine": machine, "device": args.device, "results": results, "summary": summary}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
