@@ -587,7 +587,7 @@ class ParticleFilter:
             ca, cb = a0 + (1 - a0) * c / chunks, a0 + (1 - a0) * (c + 1) / chunks
             T, lw = self._anneal(T, lw, list(range(K)), n_c, ca, cb, best, progress, trace, True)
             T, lw = self._inject_refined(T, lw, best, None)
-            if p.swaps and K > 1:
+            if p.swaps and K > 1 and c in (0, chunks - 1):
                 self._try_swaps(best)
                 T[np.argmin(lw)], lw[np.argmin(lw)] = best[0], best[1]
         best_T, best_lw = best
@@ -689,6 +689,7 @@ class ParticleFilter:
         obs = obs[near < p.icp_max_distance]
         if len(obs) < 10:
             return T
+        obs = obs[:: max(1, len(obs) // 3000)]  # a few thousand points pin a pose down
         n_it = p.icp_iterations if iterations is None else iterations
         for it in range(n_it):
             dmax = p.icp_max_distance * (0.25 / 1.0) ** (it / max(n_it - 1, 1))
