@@ -9,6 +9,7 @@ time apart.
 
     .venv/bin/python -m bench.motion [--queries 50] [--seed 0] [--planner RRTConnect] [--time-limit 1]
         [--variants NAME ...]
+    .venv/bin/python -m bench.motion --search-hubs --seed 1   # how execution.fetch.READY was found
 
 The versions in VARIANTS run one after another on each query, each with a fresh CollisionChecker
 and MotionPlanner built outside the timed call (robot-only set-up: loading shapes, pair tables).
@@ -57,6 +58,62 @@ def pregrasp(obj: SceneObject, height: float, rng: np.random.Generator) -> Pose:
     return Pose.from_rt(R, p)
 
 
+def query(seed: int, i: int) -> tuple[Scene, np.ndarray | None, list[float]]:
+    """Query `i` of `seed`: the scene, the goal configuration (None when five objects' pre-grasps
+    all fail IK) and the time of each IK attempt [s]."""
+    from execution.collision import CollisionChecker
+    from execution.kinematics import Kinematics
+
+    rng = np.random.default_rng([seed, i])
+    scene, objects = cluttered_table(rng)
+    checker = CollisionChecker(scene=scene)
+    kin = Kinematics(checker.fetch, checker.q_rest)
+    times = []
+    for _ in range(5):  # an object whose pre-grasp IK finds a collision-free solution
+        obj, h = objects[int(rng.integers(len(objects)))]
+        t0 = time.perf_counter()
+        try:
+            q_goal = kin.solve_ik(pregrasp(obj, h, rng), rng, accept=checker.is_valid)
+        except GoalsceneError:
+            q_goal = None
+        times.append(time.perf_counter() - t0)
+        if q_goal is not None:
+            break
+    return scene, q_goal, times
+
+
+def search_hubs(seed: int = 1, queries: int = 50, candidates: int = 250, hubs: int = 2) -> np.ndarray:
+    """Hub configurations (hubs, 8) for `MotionPlanner`: random in-limit configurations (seeded
+    by 7) that clear the table and are a straight dense-checked move from TUCK, chosen greedily
+    to cover the most queries of `seed` solved as TUCK -> hub -> goal by two straight lines.
+    How `execution.fetch.READY` was made; use another seed than the benchmark's."""
+    from execution.collision import CollisionChecker
+    from execution.fetch import TUCK
+    from execution.motion import MotionPlanner
+
+    rng = np.random.default_rng(7)
+    table = MotionPlanner(CollisionChecker(scene=Scene(cluttered_table(np.random.default_rng(0))[0].objects[:1])))
+    pool = []
+    while len(pool) < candidates:
+        q = table.fetch.random_configuration(rng)
+        if table.checker.is_valid(q) and table.passes(np.array([TUCK, q])):
+            pool.append(q)
+    goals = []
+    for i in range(queries):
+        scene, q_goal, _ = query(seed, i)
+        if q_goal is not None:
+            goals.append((MotionPlanner(CollisionChecker(scene=scene)), q_goal))
+    covers = np.array([[mp.passes(np.array([TUCK, q])) and mp.passes(np.array([q, g])) for mp, g in goals]
+                       for q in pool])
+    chosen, covered = [], np.zeros(len(goals), dtype=bool)
+    for _ in range(hubs):
+        k = int(np.argmax((covers & ~covered).sum(axis=1)))
+        chosen.append(k)
+        covered |= covers[k]
+    print(f"{len(chosen)} hubs cover {100 * covered.mean():.0f} % of {len(goals)} queries of seed {seed}")
+    return np.array([pool[k] for k in chosen])
+
+
 VARIANTS = {
     # name: (MotionPlanner keyword arguments, plan keyword arguments)
     "search only": ({"hubs": np.zeros((0, 8))}, {}),
@@ -92,21 +149,9 @@ def run(queries: int, seed: int, planner: str, time_limit: float, variants: list
     durations = {v: [] for v in variants}
     ik_times, ik_fail = [], 0
     for i in range(queries):
-        rng = np.random.default_rng([seed, i])
-        scene, objects = cluttered_table(rng)
-        checker = CollisionChecker(scene=scene)
-        mp = MotionPlanner(checker)
-        q_goal = None
-        for _ in range(5):  # an object whose pre-grasp IK finds a collision-free solution
-            obj, h = objects[int(rng.integers(len(objects)))]
-            t0 = time.perf_counter()
-            try:
-                q_goal = mp.kinematics.solve_ik(pregrasp(obj, h, rng), rng, accept=checker.is_valid)
-            except GoalsceneError:
-                ik_fail += 1
-            ik_times.append(time.perf_counter() - t0)
-            if q_goal is not None:
-                break
+        scene, q_goal, times_i = query(seed, i)
+        ik_times.extend(times_i)
+        ik_fail += len(times_i) - (q_goal is not None)
         if q_goal is None:
             continue
         for v in variants:
@@ -139,7 +184,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--time-limit", type=float, default=1.0)
     parser.add_argument("--variants", nargs="+", choices=list(VARIANTS), default=None,
                         help="planner versions to compare, interleaved per query (default: all)")
+    parser.add_argument("--search-hubs", action="store_true",
+                        help="print hub configurations found on --seed's queries (how READY was made) and exit")
     args = parser.parse_args(argv)
+    if args.search_hubs:
+        for q in search_hubs(seed=args.seed, queries=args.queries):
+            print(np.round(q, 3).tolist())
+        return 0
     r = run(args.queries, args.seed, args.planner, args.time_limit, args.variants)
     print(f"{args.planner}, seed {args.seed}, limit {args.time_limit:g} s; IK (collision-checked, not "
           f"counted): median {1e3 * r['ik_median_s']:.1f} ms, {r['ik_failures']} failed poses; set-up "
