@@ -22,6 +22,9 @@ from domain.errors import InputFileError, SceneFormatError, UnknownObjectError, 
 from domain.types import Geometry, Pose, Scene, SceneObject, ShapeKind
 from execution.fetch import COLLISION_PAIRS_PATH, GRIPPER_FRAME, FetchModel, load_fetch
 
+# [m] how much scene obstacles grow in padded checks: half the motion planner's 1 cm dense step.
+DEFAULT_PADDING = 0.005
+
 # Links an object held in the gripper may touch.
 TOUCH_LINKS = ("gripper_link", "r_gripper_finger_link", "l_gripper_finger_link")
 
@@ -45,6 +48,7 @@ class _EnvShape:
     obj: object  # fcl.CollisionObject at its fixed pose
     lo: np.ndarray  # (3,) base-frame AABB [m]
     hi: np.ndarray
+    padded: object = None  # fcl.CollisionObject of the shape grown by the checker's padding (meshes: not grown)
 
 
 def fcl_geometry(geometry: Geometry):
@@ -82,6 +86,22 @@ def fcl_geometry(geometry: Geometry):
     bvh.endModel()
     v = np.asarray(mesh.vertices, dtype=float)
     return bvh, float(np.max(np.linalg.norm(v, axis=1))), v
+
+
+def padded_fcl_geometry(geometry: Geometry, padding: float):
+    """An fcl primitive covering every point within `padding` [m] of the shape (boxes grow by
+    `padding` on each side, cylinders in radius and at both ends, spheres in radius); None for a
+    mesh, which is not grown."""
+    import fcl
+
+    k, s = geometry.kind, geometry.size
+    if k is ShapeKind.BOX:
+        return fcl.Box(*(np.array(s) + 2 * padding))
+    if k is ShapeKind.CYLINDER:
+        return fcl.Cylinder(s[0] + padding, s[1] + 2 * padding)
+    if k is ShapeKind.SPHERE:
+        return fcl.Sphere(s[0] + padding)
+    return None
 
 
 def _coal_to_fcl(geom):
@@ -129,6 +149,10 @@ class CollisionChecker:
     `scene` objects are given in the world frame and placed with `T_world_base` (the robot's base in
     the world). `q_rest` (nq,) supplies the head and finger values. `disabled_pairs`: link pairs
     never checked against each other (default: the stored file; pass an empty set to check all).
+    `padding` [m]: how much primitive scene obstacles grow in the `padded` batched checks, which
+    the motion planner runs between the ends of a path: a state clear of the grown obstacles
+    stays clear for any motion of at most 2 * padding of every robot point (default: half the
+    planner's 1 cm dense step). Single-state checks are exact.
     """
 
     def __init__(
@@ -138,11 +162,13 @@ class CollisionChecker:
         T_world_base: Pose | None = None,
         q_rest: np.ndarray | None = None,
         disabled_pairs: set[frozenset[str]] | None = None,
+        padding: float = DEFAULT_PADDING,
     ) -> None:
         import fcl
         import pinocchio as pin
 
         self._fcl, self._pin = fcl, pin
+        self.padding = float(padding)
         self.fetch = fetch if fetch is not None else load_fetch()
         self.data = self.fetch.model.createData()
         self.q_rest = np.array(q_rest if q_rest is not None else self.fetch.configuration(), dtype=float)
@@ -192,9 +218,10 @@ class CollisionChecker:
         geom, _, verts = fcl_geometry(obj.geometry)
         T = self.T_base_world.matrix @ obj.T_world_object.matrix
         pts = verts @ T[:3, :3].T + T[:3, 3]
-        self._env.append(
-            _EnvShape(obj.name, self._fcl.CollisionObject(geom, _fcl_transform(T)), pts.min(0), pts.max(0))
-        )
+        grown = padded_fcl_geometry(obj.geometry, self.padding)
+        fobj = self._fcl.CollisionObject(geom, _fcl_transform(T))
+        padded = fobj if grown is None else self._fcl.CollisionObject(grown, _fcl_transform(T))
+        self._env.append(_EnvShape(obj.name, fobj, pts.min(0), pts.max(0), padded))
         self._rebuild()
 
     def remove_object(self, name: str) -> None:
@@ -298,6 +325,7 @@ class CollisionChecker:
         self._env_centre, self._env_half = (self._lo + self._hi) / 2, (self._hi - self._lo) / 2
         self._env_lo = self._lo.min(0) if len(self._env) else np.zeros(3)  # (3,) the whole scene's AABB
         self._env_hi = self._hi.max(0) if len(self._env) else np.zeros(3)
+        self._env_objs = {False: [e.obj for e in self._env], True: [e.padded for e in self._env]}
         allowed = np.zeros((len(shapes), len(self._env)), dtype=bool)
         for i, s in enumerate(shapes):
             for j, e in enumerate(self._env):
@@ -414,21 +442,24 @@ class CollisionChecker:
         T[..., :3, :3], T[..., :3, 3], T[..., 3, 3] = R, p, 1.0
         return T
 
-    def first_colliding(self, Q_arm: np.ndarray) -> int:
+    def first_colliding(self, Q_arm: np.ndarray, padded: bool = False) -> int:
         """The index of the first of states (B, 8) in collision, or -1 when none is (limits are
         not checked here). Pairs are culled with world-axis boxes covering each shape (and
-        bounding spheres for robot pairs) before `fcl.collide`."""
-        fcl, req, shapes, env = self._fcl, self._request, self._shapes, self._env
+        bounding spheres for robot pairs) before `fcl.collide`. `padded`: against the scene's
+        primitives grown by `padding` (robot-robot pairs stay exact)."""
+        fcl, req, shapes, env = self._fcl, self._request, self._shapes, self._env_objs[bool(padded)]
+        pad = self.padding if padded else 0.0
         R, P = self._batch_shapes(Q_arm)
         centre = P + np.einsum("bgij,gj->bgi", R, self._box_centre)  # (B, G, 3) covering AABBs
         half = np.einsum("bgij,gj->bgi", np.abs(R), self._box_half)
         events = []
         if len(env):
             # boxes touching the scene's overall box first, then those against each object's box
-            near = np.all((centre + half >= self._env_lo) & (centre - half <= self._env_hi), axis=2)
+            near = np.all((centre + half >= self._env_lo - pad) & (centre - half <= self._env_hi + pad), axis=2)
             b, i = np.nonzero(near)
             c, h = centre[b, i], half[b, i]  # (K, 3)
-            close = np.all(np.abs(c[:, None] - self._env_centre[None]) <= h[:, None] + self._env_half[None], axis=2)
+            reach = h[:, None] + self._env_half[None] + pad
+            close = np.all(np.abs(c[:, None] - self._env_centre[None]) <= reach, axis=2)
             close &= ~self._env_allowed[i]
             k, j = np.nonzero(close)
             b, i = b[k], i[k]
@@ -455,7 +486,7 @@ class CollisionChecker:
                 if k not in placed:
                     shapes[k].obj.setTransform(fcl.Transform(R[b, k], P[b, k]))
                     placed.add(k)
-            other = shapes[j].obj if is_self else env[j].obj
+            other = shapes[j].obj if is_self else env[j]
             if fcl.collide(shapes[i].obj, other, req, fcl.CollisionResult()):
                 return int(b)
         return -1
@@ -473,14 +504,15 @@ class CollisionChecker:
         q_arm = np.asarray(q_arm, dtype=float)
         return self.fetch.within_limits(q_arm) and not self._colliding(q_arm, first_only=True)
 
-    def all_valid(self, Q_arm: np.ndarray, chunk: int = 256) -> int:
-        """The index of the first of states (B, 8) outside the limits or in collision, -1 if none."""
+    def all_valid(self, Q_arm: np.ndarray, chunk: int = 256, padded: bool = False) -> int:
+        """The index of the first of states (B, 8) outside the limits or in collision (`padded`:
+        as in `first_colliding`), -1 if none."""
         Q_arm = np.atleast_2d(np.asarray(Q_arm, dtype=float))
         lo, hi = self.fetch.lower - 1e-9, self.fetch.upper + 1e-9
         bad = np.nonzero(np.any((Q_arm < lo) | (Q_arm > hi), axis=1))[0]
         stop = int(bad[0]) if bad.size else Q_arm.shape[0]
         for start in range(0, stop, chunk):
-            k = self.first_colliding(Q_arm[start:min(stop, start + chunk)])
+            k = self.first_colliding(Q_arm[start:min(stop, start + chunk)], padded=padded)
             if k >= 0:
                 return start + k
         return stop if stop < Q_arm.shape[0] else -1

@@ -7,7 +7,9 @@ into two straight-line checks (see bench/NOTES.md, "Arm motions").
 
 Every path is re-validated densely before it is returned — joint limits and collisions at states
 no more than 1 degree of any joint and 1 cm of travel of any robot point (the held object included)
-apart — and then time-parameterised (`execution.timing`). A path that fails the re-check is never
+apart, the states between the path's ends against scene primitives grown by 5 mm (the checker's
+padding), so that the motion between two states cannot touch the scene either — and then
+time-parameterised (`execution.timing`). A path that fails the re-check is never
 returned: the planner tries again with a finer OMPL check resolution, and raises MotionError when
 its time is up.
 """
@@ -55,11 +57,12 @@ def _motion_validator_class():
 
     class BatchMotionValidator(ob.MotionValidator):
         """Checks a whole OMPL edge with one batched collision query (states `step` [rad] apart,
-        the end included, the start assumed valid as OMPL does)."""
+        the end included, the start assumed valid as OMPL does) against the padded scene, as the
+        dense re-check will; an edge ending at `q_goal` (8,) checks that end exactly."""
 
-        def __init__(self, si, checker: CollisionChecker, n: int, step: float) -> None:
+        def __init__(self, si, checker: CollisionChecker, n: int, step: float, q_goal: np.ndarray) -> None:
             super().__init__(si)
-            self._checker, self._n, self._step = checker, n, step
+            self._checker, self._n, self._step, self._goal = checker, n, step, q_goal
 
         def checkMotion(self, s1, s2, *_):
             n = self._n
@@ -67,20 +70,25 @@ def _motion_validator_class():
             b = np.array([s2[i] for i in range(n)])
             k = max(1, math.ceil(float(np.linalg.norm(b - a)) / self._step))
             states = a + (np.arange(1, k + 1)[:, None] / k) * (b - a)
+            if np.array_equal(b, self._goal):
+                if self._checker.first_colliding(states[-1:]) >= 0:
+                    return False
+                states = states[:-1]
+                k -= 1
             if k > 8:  # coarse states first: most rejected edges fail there, early
                 coarse = np.zeros(k, dtype=bool)
                 coarse[3::4] = True
                 coarse[-1] = True
-                if self._checker.first_colliding(states[coarse]) >= 0:
+                if self._checker.first_colliding(states[coarse], padded=True) >= 0:
                     return False
                 states = states[~coarse]
-            return self._checker.first_colliding(states) < 0
+            return len(states) == 0 or self._checker.first_colliding(states, padded=True) < 0
 
     return BatchMotionValidator
 
 
-def _BatchMotionValidator(si, checker, n, step):
-    return _motion_validator_class()(si, checker, n, step)
+def _BatchMotionValidator(si, checker, n, step, q_goal):
+    return _motion_validator_class()(si, checker, n, step, q_goal)
 
 
 class MotionPlanner:
@@ -133,23 +141,41 @@ class MotionPlanner:
             out.append(q0 + s * (q1 - q0))
         return np.concatenate(out)
 
-    def passes(self, path: np.ndarray) -> bool:
-        """Whether every dense state of `path` (N, 8) is in limits and collision-free; every 8th
-        state is checked first, so that a blocked path fails fast."""
-        dense = self.dense_states(path)
-        coarse = np.zeros(len(dense), dtype=bool)
-        coarse[7::8] = True
-        return self.checker.all_valid(dense[coarse]) < 0 and self.checker.all_valid(dense[~coarse]) < 0
+    def _first_invalid(self, dense: np.ndarray, exact_ends: tuple[bool, bool]) -> int:
+        """The index of the first invalid of dense states (M, 8), -1 if none. The states between
+        the ends are checked against the padded scene (so the motion between them is clear too,
+        the padding being at least half the point step); each end exactly if `exact_ends` says so
+        (a motion's start and goal may be closer to the scene than the padding), padded otherwise.
+        Every 8th state goes first, so that a blocked path fails fast."""
+        checker = self.checker
+        exact = np.zeros(len(dense), dtype=bool)
+        exact[0] = exact_ends[0]
+        exact[-1] |= exact_ends[1]
+        idx = np.arange(len(dense))
+        coarse = (idx % 8 == 7) & ~exact
+        for mask, padded in ((exact, False), (coarse, True), (~coarse & ~exact, True)):
+            k = checker.all_valid(dense[mask], padded=padded)
+            if k >= 0:
+                return int(idx[mask][k])
+        return -1
+
+    def passes(self, path: np.ndarray, exact_ends: tuple[bool, bool] = (True, True)) -> bool:
+        """Whether every dense state of `path` (N, 8) is in limits and collision-free (the states
+        between its ends against the padded scene; see `_first_invalid`)."""
+        return self._first_invalid(self.dense_states(path), exact_ends) < 0
 
     def validate(self, path: np.ndarray) -> None:
         """Raise MotionError unless every dense state of `path` (N, 8) is in limits and collision-free."""
         dense = self.dense_states(path)
-        k = self.checker.all_valid(dense)
+        k = self._first_invalid(dense, (True, True))
         if k >= 0:
             q = dense[k]
             if not self.fetch.within_limits(q):
                 raise MotionError(f"path leaves the joint limits at {np.round(q, 3).tolist()}")
-            hits = self.checker.colliding_pairs(q) or [("?", "?")]
+            hits = self.checker.colliding_pairs(q)
+            if not hits:
+                raise MotionError(f"path comes within {1e3 * self.checker.padding:.0f} mm of the scene at "
+                                  f"{np.round(q, 3).tolist()}")
             raise MotionError(f"path collides ({hits[0][0]} with {hits[0][1]}) at {np.round(q, 3).tolist()}")
 
     def _check_endpoint(self, q: np.ndarray, what: str) -> np.ndarray:
@@ -207,8 +233,8 @@ class MotionPlanner:
             return self._trajectory(np.array([q_start, q_goal]))
         q_from = q_start
         for hub in self.hubs:
-            if self.passes(np.array([q_start, hub])):
-                if self.passes(np.array([hub, q_goal])):
+            if self.passes(np.array([q_start, hub]), (True, False)):
+                if self.passes(np.array([hub, q_goal]), (False, True)):
                     return self._trajectory(np.array([q_start, hub, q_goal]))
                 if q_from is q_start:
                     q_from = hub
@@ -231,7 +257,9 @@ class MotionPlanner:
             ss.setStateValidityChecker(lambda s: not checker.in_collision([s[i] for i in range(n)]))
             si = ss.getSpaceInformation()
             si.setStateValidityCheckingResolution(resolution)
-            si.setMotionValidator(_BatchMotionValidator(si, checker, n, resolution * space.getMaximumExtent()))
+            si.setMotionValidator(
+                _BatchMotionValidator(si, checker, n, resolution * space.getMaximumExtent(), q_goal)
+            )
             engine = cls(si)
             if max_range is not None and hasattr(engine, "setRange"):
                 engine.setRange(max_range)

@@ -149,6 +149,17 @@ def test_culled_batched_checks_never_call_a_colliding_state_free():
     batched = np.array([c.first_colliding(q[None]) == 0 for q in Q])
     np.testing.assert_array_equal(batched, ref)
     np.testing.assert_array_equal([c.in_collision(q) for q in Q], ref)
+    # padded checks: the same as exact checks against obstacles grown by hand
+    p = c.padding
+    grown = [SceneObject(o.name, o.role, Geometry(o.geometry.kind, tuple(np.array(o.geometry.size) + 2 * p)
+                                                  if o.geometry.kind is ShapeKind.BOX
+                                                  else (o.geometry.size[0] + p, o.geometry.size[1] + 2 * p)),
+                         o.T_world_object) for o in objs]
+    g = CollisionChecker(scene=Scene(tuple(grown)))
+    g.allow("*", "cyl0")
+    ref_padded = np.array([brute_force_in_collision(g, q) for q in Q])
+    assert np.sum(ref_padded & ~ref) > 0  # some states are clear but within the padding
+    np.testing.assert_array_equal([c.first_colliding(q[None], padded=True) == 0 for q in Q], ref_padded)
 
 
 def test_stored_pairs_file_is_consistent():

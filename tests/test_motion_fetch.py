@@ -173,6 +173,27 @@ def test_dense_recheck_catches_a_thin_obstacle_between_coarse_states():
     assert np.max(np.abs(np.diff(dense, axis=0))) <= np.radians(1.0) + 1e-12
 
 
+def test_padded_recheck_keeps_the_motion_between_dense_states_off_the_scene():
+    """A wall beside a torso lift (the clearance stays the same all along): 3 mm of clearance is
+    refused between the ends, where the motion between two dense states could touch; 8 mm passes,
+    and a path's ends only need to be collision-free."""
+    def wall(face_y):
+        return SceneObject("wall", ObjectRole.SURFACE, Geometry(ShapeKind.BOX, (0.9, 0.02, 1.2)),
+                           Pose.from_xyz_rpy((0.9, face_y + 0.01, 1.1)))
+
+    q0, q1 = np.r_[0.05, np.zeros(7)], np.r_[0.3, np.zeros(7)]
+    lo, hi = 0.0, 0.3  # bisect the wall position at which q0 touches it
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if CollisionChecker(scene=Scene((wall(mid),))).in_collision(q0) else (lo, mid)
+    near = MotionPlanner(CollisionChecker(scene=Scene((wall(hi + 0.003),))))
+    assert near.checker.is_valid(q0) and near.checker.is_valid(q1)
+    with pytest.raises(MotionError, match="within 5 mm"):
+        near.validate(np.array([q0, q1]))
+    near.validate(np.array([q0, q0]))
+    MotionPlanner(CollisionChecker(scene=Scene((wall(hi + 0.008),)))).validate(np.array([q0, q1]))
+
+
 def test_cartesian_approach_is_straight_and_checked():
     checker = CollisionChecker(scene=tabletop())
     mp = MotionPlanner(checker)
