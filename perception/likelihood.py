@@ -17,6 +17,11 @@ written: everything outside renders the static support alone, whose terms are su
 observation. Strategy "naive" casts every pixel against every object (the reference it is
 benchmarked against). On CUDA the iteration is captured in a CUDA graph per particle count.
 
+Strategy "raster" projects every triangle of every particle (one thread each) into a z-buffer of
+the particle's ROI pixels (64-bit atomic min of depth | face), then scores those pixels like "roi"
+(the nearest face's depth recomputed by ray-plane intersection). It writes the ROI part of a
+(P, H*W) uint64 buffer allocated once; triangles reaching behind 1 mm of the camera are dropped.
+
 `pixel_stride` s > 1 scores only the pixels whose u and v are multiples of s (a coarse grid of the
 full-resolution observation, s^2 times fewer rays; the sums then run over that grid only, about
 1/s^2 of the full ones): the coarse levels of a coarse-to-fine filter.
@@ -39,7 +44,7 @@ from perception.observation import clean_depth
 from perception.renderer import SceneRenderer
 
 MODES = ("seed", "robust")
-STRATEGIES = ("roi", "naive")
+STRATEGIES = ("roi", "raster", "naive")
 
 
 @dataclass(frozen=True)
@@ -129,8 +134,25 @@ class SceneLikelihood:
         self._acc_host = wp.zeros((self.max_particles, 2), dtype=wp.float64, device="cpu", pinned=True) if dev.is_cuda else self._acc
         self._acc_host_np = self._acc_host.numpy()
         self._graphs: dict[int, object] = {}
+        if strategy == "raster":
+            self._build_raster(models, dev)
         self._has_observation = False
         self._mode = kernels.MODE_SEED if params.mode == "seed" else kernels.MODE_ROBUST
+
+    def _build_raster(self, models: ModelLibrary, dev) -> None:
+        """The K objects' triangles concatenated (slot of each), and the (P, H*W) z-buffer."""
+        pts, tris, slot, base = [], [], [], 0
+        for k, name in enumerate(self.object_names):
+            v, f = models.vertices(name), models.faces(name)
+            pts.append(v)
+            tris.append(f + base)
+            slot.append(np.full(len(f), k, dtype=np.int32))
+            base += len(v)
+        self._points = wp.array(np.concatenate(pts), dtype=wp.vec3, device=dev)
+        self._tris = wp.array(np.concatenate(tris).astype(np.int32), dtype=wp.vec3i, device=dev)
+        self._tri_slot = wp.array(np.concatenate(slot), dtype=int, device=dev)
+        k = self.intrinsics
+        self._zbuf = wp.zeros((self.max_particles, k.height * k.width), dtype=wp.uint64, device=dev)
 
     @property
     def _score_consts(self) -> list:
@@ -182,6 +204,26 @@ class SceneLikelihood:
                 outputs=[self._acc],
                 device=self.device,
             )
+        elif self.strategy == "raster":
+            W, H, st = int(k.width), int(k.height), self.pixel_stride
+            wp.launch(kernels.clear_zbuffer, dim=(P, self.threads), inputs=[r.roi, W, st, self.threads],
+                      outputs=[self._zbuf], device=self.device)
+            wp.launch(
+                kernels.raster_triangles,
+                dim=(P, self._tris.shape[0]),
+                inputs=[r.T_camera_objects, self._points, self._tris, self._tri_slot, *r.camera_args, W, H, st],
+                outputs=[self._zbuf],
+                device=self.device,
+            )
+            wp.launch(
+                kernels.score_raster,
+                dim=(P, self.threads),
+                inputs=[r.T_camera_objects, self._points, self._tris, self._tri_slot, r.roi, r.plane, r.extent,
+                        r.has_plane, *r.camera_args, W, self._obs_depth, self._obs_normals, self._background,
+                        *self._score_consts, self.threads, self._zbuf],
+                outputs=[self._acc],
+                device=self.device,
+            )
         else:
             wp.launch(
                 kernels.score_naive,
@@ -212,7 +254,7 @@ class SceneLikelihood:
             wp.copy(self._acc_host, self._acc)
             wp.synchronize_device(self.device)
         acc = self._acc_host_np[:P].astype(np.float64)
-        if self.strategy == "roi":
+        if self.strategy != "naive":
             acc = acc + self._background_total
         d1, d2 = acc[:, 0].copy(), acc[:, 1].copy()
         return LikelihoodResult(d1=d1, d2=d2, log_weight=self.params.log_weight(d1, d2))

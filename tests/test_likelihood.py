@@ -62,9 +62,10 @@ def particles_around(rng, T_true, P):
     return T
 
 
+@pytest.mark.parametrize("strategy", ["roi", "raster"])
 @pytest.mark.parametrize("mode", ["robust", "seed"])
 @pytest.mark.parametrize("with_support", [True, False])
-def test_likelihood_matches_numpy_reference(library, meshes, mode, with_support) -> None:
+def test_likelihood_matches_numpy_reference(library, meshes, mode, with_support, strategy) -> None:
     rng = np.random.default_rng(100 + 2 * with_support + (mode == "seed"))
     names = list(library.names)
     ms = [meshes[n] for n in names]
@@ -74,7 +75,7 @@ def test_likelihood_matches_numpy_reference(library, meshes, mode, with_support)
     params = LikelihoodParams(lambda_r=0.7, lambda_1=0.3, lambda_2=0.7, mode=mode)
     P = 10
     T = particles_around(rng, T_true, P)
-    lik = SceneLikelihood(library, names, INTRINSICS, 16, params=params, T_camera_support=Ts)
+    lik = SceneLikelihood(library, names, INTRINSICS, 16, params=params, T_camera_support=Ts, strategy=strategy)
     lik.set_observation(obs_d, obs_n)
     got = lik.evaluate(T)
     ref_d, ref_n = reference_render(ms, T, INTRINSICS, Ts)
@@ -86,11 +87,11 @@ def test_likelihood_matches_numpy_reference(library, meshes, mode, with_support)
     np.testing.assert_allclose(got.d1, d1, rtol=1e-3, atol=1e-4)
     np.testing.assert_allclose(got.d2, d2, rtol=1e-3)
     np.testing.assert_allclose(got.log_weight, params.log_weight(got.d1, got.d2), rtol=1e-12)
-    # scored from the renderer's own images, the fused ROI kernel must agree far closer
+    # scored from the renderer's own (ray-cast) images, the fused kernels must agree far closer
     own_d, own_n = lik.render(T)
     e1, e2 = reference_likelihood(obs_d, obs_n, own_d, own_n, params)
-    np.testing.assert_allclose(got.d1, e1, rtol=2e-5, atol=1e-6)
-    np.testing.assert_allclose(got.d2, e2, rtol=2e-5)
+    np.testing.assert_allclose(got.d1, e1, rtol=2e-5, atol=1e-6 if strategy == "roi" else 1e-4)
+    np.testing.assert_allclose(got.d2, e2, rtol=2e-5 if strategy == "roi" else 1e-4)
     # and the truth explains its own observation best
     assert np.argmax(got.log_weight) == 0
 
@@ -104,14 +105,21 @@ def test_roi_equals_naive_and_tolerates_fewer_particles(library, meshes) -> None
     kw = dict(T_camera_support=Ts, params=LikelihoodParams(mode="robust"))
     roi = SceneLikelihood(library, names, INTRINSICS, 12, **kw)
     naive = SceneLikelihood(library, names, INTRINSICS, 12, strategy="naive", **kw)
-    for lik in (roi, naive):
+    raster = SceneLikelihood(library, names, INTRINSICS, 12, strategy="raster", **kw)
+    for lik in (roi, naive, raster):
         lik.set_observation(obs_d, obs_n)
     T = particles_around(rng, T_true, 12)
     T[3, 1, 2, 3] = 0.02  # an object through the near plane
     T[4, 0, 2, 3] = -2.0  # one behind the camera
-    a, b = roi.evaluate(T), naive.evaluate(T)
+    a, b, c = roi.evaluate(T), naive.evaluate(T), raster.evaluate(T)
     np.testing.assert_allclose(a.d1, b.d1, rtol=1e-4)
     np.testing.assert_allclose(a.d2, b.d2, rtol=1e-4)
+    front = np.arange(12) != 3  # the rasterizer drops triangles behind the near plane
+    np.testing.assert_allclose(c.d1[front], a.d1[front], rtol=1e-4)
+    np.testing.assert_allclose(c.d2[front], a.d2[front], rtol=1e-4)
+    raster.evaluate(T[::-1])
+    again = raster.evaluate(T[:5])  # the z-buffer is cleared between iterations
+    np.testing.assert_allclose(again.log_weight, c.log_weight[:5], rtol=1e-9)
     few = roi.evaluate(T[:5])  # fewer particles than allocated, after more
     np.testing.assert_allclose(few.log_weight, a.log_weight[:5], rtol=1e-6)
     np.testing.assert_allclose(roi.evaluate(T).log_weight, a.log_weight, rtol=1e-6)  # no state leaks
@@ -135,7 +143,7 @@ def test_bad_inputs(library) -> None:
         LikelihoodParams(lambda_1=0.5, lambda_2=0.6)
     with pytest.raises(UnknownChoiceError, match="valid: robust, seed"):
         LikelihoodParams(mode="pure")
-    with pytest.raises(UnknownChoiceError, match="valid: naive, roi"):
+    with pytest.raises(UnknownChoiceError, match="valid: naive, raster, roi"):
         SceneLikelihood(library, names, INTRINSICS, 2, strategy="fast")
     lik = SceneLikelihood(library, names, INTRINSICS, 2)
     with pytest.raises(ObservationError, match="set_observation"):
@@ -156,8 +164,9 @@ def test_default_params_are_the_documented_ones() -> None:
     assert p.mode == "robust" and p.lambda_1 + p.lambda_2 == 1.0 and p.tau_normal == pytest.approx(math.pi / 4)
 
 
+@pytest.mark.parametrize("strategy", ["roi", "raster"])
 @pytest.mark.parametrize("stride", [2, 3])
-def test_pixel_stride_scores_the_grid_only(library, meshes, stride) -> None:
+def test_pixel_stride_scores_the_grid_only(library, meshes, stride, strategy) -> None:
     rng = np.random.default_rng(20 + stride)
     names = list(library.names)
     Ts = support_frame()
@@ -165,7 +174,8 @@ def test_pixel_stride_scores_the_grid_only(library, meshes, stride) -> None:
     obs_d, obs_n = observation_of(rng, [meshes[n] for n in names], T_true, Ts)
     params = LikelihoodParams(mode="robust")
     T = particles_around(rng, T_true, 6)
-    roi = SceneLikelihood(library, names, INTRINSICS, 6, T_camera_support=Ts, params=params, pixel_stride=stride)
+    roi = SceneLikelihood(library, names, INTRINSICS, 6, T_camera_support=Ts, params=params, pixel_stride=stride,
+                          strategy=strategy)
     naive = SceneLikelihood(library, names, INTRINSICS, 6, T_camera_support=Ts, params=params, pixel_stride=stride,
                             strategy="naive")
     for lik in (roi, naive):
@@ -175,8 +185,8 @@ def test_pixel_stride_scores_the_grid_only(library, meshes, stride) -> None:
     grid = np.zeros(obs_d.shape, bool)
     grid[::stride, ::stride] = True
     e1, e2 = reference_likelihood(np.where(grid, obs_d, 0.0), obs_n, own_d, own_n, params)
-    np.testing.assert_allclose(a.d1, e1, rtol=2e-5)
-    np.testing.assert_allclose(a.d2, e2, rtol=2e-5)
+    np.testing.assert_allclose(a.d1, e1, rtol=2e-5 if strategy == "roi" else 1e-4)
+    np.testing.assert_allclose(a.d2, e2, rtol=2e-5 if strategy == "roi" else 1e-4)
     np.testing.assert_allclose(b.d1, e1, rtol=2e-5)
     np.testing.assert_allclose(b.d2, e2, rtol=2e-5)
 
