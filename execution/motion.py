@@ -142,11 +142,11 @@ class MotionPlanner:
         return np.concatenate(out)
 
     def _first_invalid(self, dense: np.ndarray, exact_ends: tuple[bool, bool]) -> int:
-        """The index of the first invalid of dense states (M, 8), -1 if none. The states between
+        """The index of an invalid one of dense states (M, 8) (ends first, then every 8th state,
+        then the rest: a blocked path fails fast), -1 if none. The states between
         the ends are checked against the padded scene (so the motion between them is clear too,
         the padding being at least half the point step); each end exactly if `exact_ends` says so
-        (a motion's start and goal may be closer to the scene than the padding), padded otherwise.
-        Every 8th state goes first, so that a blocked path fails fast."""
+        (a motion's start and goal may be closer to the scene than the padding), padded otherwise."""
         checker = self.checker
         exact = np.zeros(len(dense), dtype=bool)
         exact[0] = exact_ends[0]
@@ -165,7 +165,8 @@ class MotionPlanner:
         return self._first_invalid(self.dense_states(path), exact_ends) < 0
 
     def validate(self, path: np.ndarray) -> None:
-        """Raise MotionError unless every dense state of `path` (N, 8) is in limits and collision-free."""
+        """Raise MotionError unless every dense state of `path` (N, 8) is in limits and collision-free,
+        the states between its ends clear of the padded scene too."""
         dense = self.dense_states(path)
         k = self._first_invalid(dense, (True, True))
         if k >= 0:
