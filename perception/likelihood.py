@@ -88,7 +88,16 @@ class LikelihoodResult:
 
 
 class SceneLikelihood:
-    """Scores P whole-scene hypotheses against one depth observation. Allocates once, then launches."""
+    """Scores P whole-scene hypotheses against one depth observation. Allocates once, then launches.
+
+    models / object_names: the K objects of every particle, in this order; intrinsics: the camera
+    the observation comes from; max_particles: the most particles one evaluate() takes; device:
+    "cpu" or "cuda[:N]" (UnknownChoiceError otherwise); T_camera_support (4, 4): the support plane,
+    z = 0 of that frame, static known geometry, infinite unless support_half_extents (x, y) [m] make
+    it a finite table top (see `perception.renderer`); strategy: "roi", "raster" or "naive";
+    threads_per_particle: ROI walkers per particle (default 512 on CUDA, 1 on the CPU); use_graph:
+    capture each iteration in a CUDA graph (CUDA only); pixel_stride: score every s-th pixel.
+    """
 
     def __init__(
         self,
