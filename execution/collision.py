@@ -5,7 +5,8 @@ The robot's primitive shapes come from the URDF (through Pinocchio's geometry mo
 spheres (robot) and axis-aligned boxes (the static scene) in NumPy, then calls `fcl.collide` on the
 few pairs left, updating only their transforms. Self-collision is checked only for the link pairs
 left enabled in `execution/robot/fetch_collision_pairs.json` (adjacent and never-touching pairs are
-disabled; see `execution/robot/collision_pairs.py`).
+disabled; see `execution/robot/collision_pairs.py`). Batched checks may run `padded`: against the
+scene's primitives grown by `padding` (5 mm), which the motion planner uses between a path's ends.
 
 All poses are in the robot's base frame unless named otherwise.
 """
