@@ -62,23 +62,24 @@ def perturbations(T0, k, step_m, step_deg, rotation_axes=(0, 1, 2)):
     return out, labels
 
 
-def margins(scene, cases):
+def margins(scene, cases, strategy="roi"):
     """log w(truth) - log w(case) for each (name, T) case, with the default likelihood."""
     names, lib, kc, depth, normals, T0 = scene
     T = np.stack([T0] + [t for _, t in cases])
-    lik = SceneLikelihood(lib, names, kc, len(T), params=LikelihoodParams())
+    lik = SceneLikelihood(lib, names, kc, len(T), params=LikelihoodParams(), strategy=strategy)
     lik.set_observation(depth, normals)
     lw = lik.evaluate(T).log_weight
     return {label: float(lw[0] - lw[i + 1]) for i, (label, _) in enumerate(cases)}
 
 
-def test_truth_beats_1cm_and_5deg_perturbations(scene) -> None:
+@pytest.mark.parametrize("strategy", ["roi", "raster"])
+def test_truth_beats_1cm_and_5deg_perturbations(scene, strategy) -> None:
     names, _, _, _, _, T0 = scene
     cases = []
     for name, rot_axes in (("009_gelatin_box", (0, 1, 2)), ("025_mug", (0, 1))):
         ts, ls = perturbations(T0, names.index(name), 0.01, 5.0, rot_axes)
         cases += [(f"{name} {label}", t) for label, t in zip(ls, ts)]
-    m = margins(scene, cases)
+    m = margins(scene, cases, strategy)
     assert len(m) == 22
     worse = {k: v for k, v in m.items() if not v > 0}
     assert not worse, f"perturbations scoring at least as well as the ground truth: {worse}"
