@@ -359,6 +359,7 @@ class ParticleFilter:
         (or only their orientations, about the position `at` (3,) [m], camera frame)."""
         p, prior, rng = self.params, self.priors[k], self.rng
         pos = np.empty((n, 3))
+        seed_h = np.zeros(n)  # height above the plane of the observed point a position came from
         if at is not None:
             return self._orient(k, np.tile(np.asarray(at, dtype=np.float64), (n, 1)), bottom)
         data = rng.random(n) < p.data_fraction
@@ -371,6 +372,7 @@ class ParticleFilter:
             push = rng.uniform(0.2, 0.8, size=nd) * prior.radius
             push[use_centre] = 0.0
             pos[data] = q + ray * push[:, None] + rng.normal(size=(nd, 3)) * 0.005
+            seed_h[data] = self.plane.height(q)
         nu = n - nd
         if nu:  # uniform over the camera's view, up to 30 cm above the plane
             k_ = self.frame.intrinsics
@@ -381,12 +383,14 @@ class ParticleFilter:
             h_ray = -(ray @ self.plane.normal)  # height lost per unit t
             t_lo = np.maximum(0.2, t_plane - 0.3 / np.maximum(h_ray, 1e-3))
             pos[~data] = ray * rng.uniform(t_lo, t_plane)[:, None]
-        return self._orient(k, pos)
+        return self._orient(k, pos, seed_height=seed_h)
 
-    def _orient(self, k: int, pos: np.ndarray, bottom: float | None = None) -> np.ndarray:
+    def _orient(self, k: int, pos: np.ndarray, bottom: float | None = None, seed_height: np.ndarray | None = None) -> np.ndarray:
         """Poses (n, 4, 4) at positions (n, 3): orientations uniform, or resting on a box face
-        (then dropped onto the plane). With `bottom` [m], all rest on a face, their lowest point
-        at that height above the plane (on top of another object)."""
+        (then dropped onto the plane, or onto whatever lies under it: its top at `seed_height`
+        (n,) [m], the height of the observed point it was seeded from, if that is higher than the
+        object in this orientation). With `bottom` [m], all rest on a face, their lowest point at
+        that height above the plane (on top of another object)."""
         p, prior, rng = self.params, self.priors[k], self.rng
         n = len(pos)
         pos = pos.copy()
@@ -400,8 +404,16 @@ class ParticleFilter:
                 R[j] = _align(a, -nrm)  # this model axis points into the table
             R[rest] = exp_so3(nrm[None] * rng.uniform(0, 2 * np.pi, size=(nr, 1))) @ R[rest]
             # drop onto the plane: lowest hull point at height 0
-            low = np.min(np.einsum("nij,hj->nhi", R[rest], prior.hull) @ nrm, axis=1)
-            h = self.plane.height(pos[rest]) - (0.0 if bottom is None else bottom)
+            up = np.einsum("nij,hj->nhi", R[rest], prior.hull) @ nrm
+            low = up.min(axis=1)
+            if bottom is not None:
+                base = np.full(nr, float(bottom))
+            elif seed_height is not None:  # half on the table, half with their top at the seed
+                base = np.maximum(0.0, seed_height[rest] - (up.max(axis=1) - low) - 0.003)
+                base[rng.random(nr) < 0.5] = 0.0
+            else:
+                base = np.zeros(nr)
+            h = self.plane.height(pos[rest]) - base
             pos[rest] = pos[rest] - (h + low)[:, None] * nrm
         T = np.tile(np.eye(4), (n, 1, 1))
         T[:, :3, :3] = R
