@@ -556,3 +556,168 @@ def score_raster(
         wp.atomic_add(acc, p, 0, s1)
     if s2 != wp.float64(0.0):
         wp.atomic_add(acc, p, 1, s2)
+
+
+# --- culled, self-clearing raster ("raster2"): front faces only, only covered pixels scored -----
+
+
+@wp.kernel
+def raster_front_faces(
+    T_camera_objects: wp.array2d(dtype=wp.mat44),
+    points: wp.array(dtype=wp.vec3),
+    tris: wp.array(dtype=wp.vec3i),
+    tri_slot: wp.array(dtype=int),
+    cull: wp.array(dtype=int),
+    boxes: wp.array2d(dtype=wp.vec4i),
+    obs_depth: wp.array2d(dtype=float),
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    width: int,
+    stride: int,
+    zbuf: wp.array2d(dtype=wp.uint64),
+):
+    """Thread (p, f): triangle f of particle p into the z-buffer, as `raster_triangles` does, but
+
+    - dropped when it faces away from the camera and its object is closed (`cull[k]` = +1 for
+      outward faces, -1 for inward ones, 0 = never cull): the nearest surface of a closed object
+      seen from outside is always a front face;
+    - written only at grid pixels inside its object's pixel box that hold an observed depth (D > 0):
+      exactly the pixels `score_zbuffer` reads, and resets, so the buffer needs no clearing pass.
+    """
+    p, f = wp.tid()
+    k = tri_slot[f]
+    T = T_camera_objects[p, k]
+    tri = tris[f]
+    a = wp.transform_point(T, points[tri[0]])
+    b = wp.transform_point(T, points[tri[1]])
+    c = wp.transform_point(T, points[tri[2]])
+    if a[2] <= 1.0e-3 or b[2] <= 1.0e-3 or c[2] <= 1.0e-3:
+        return
+    side = cull[k]
+    if side != 0:
+        if float(side) * wp.dot(wp.cross(b - a, c - a), a) >= 0.0:
+            return
+    ax = fx * a[0] / a[2] + cx
+    ay = fy * a[1] / a[2] + cy
+    bx = fx * b[0] / b[2] + cx
+    by = fy * b[1] / b[2] + cy
+    qx = fx * c[0] / c[2] + cx
+    qy = fy * c[1] / c[2] + cy
+    box = boxes[p, k]
+    u0 = wp.max(int(wp.ceil(wp.min(ax, wp.min(bx, qx)))), box[0])
+    u1 = wp.min(int(wp.floor(wp.max(ax, wp.max(bx, qx)))), box[2] - 1)
+    v0 = wp.max(int(wp.ceil(wp.min(ay, wp.min(by, qy)))), box[1])
+    v1 = wp.min(int(wp.floor(wp.max(ay, wp.max(by, qy)))), box[3] - 1)
+    if u0 > u1 or v0 > v1:
+        return
+    area = (bx - ax) * (qy - ay) - (by - ay) * (qx - ax)
+    if wp.abs(area) < 1.0e-12:
+        return
+    u0 = ((u0 + stride - 1) / stride) * stride
+    v0 = ((v0 + stride - 1) / stride) * stride
+    inv = 1.0 / area
+    iza = 1.0 / a[2]
+    izb = 1.0 / b[2]
+    izc = 1.0 / c[2]
+    v = int(v0)
+    while v <= v1:
+        u = int(u0)
+        while u <= u1:
+            px = float(u)
+            py = float(v)
+            w0 = ((bx - px) * (qy - py) - (by - py) * (qx - px)) * inv
+            w1 = ((qx - px) * (ay - py) - (qy - py) * (ax - px)) * inv
+            w2 = 1.0 - w0 - w1
+            if w0 >= 0.0 and w1 >= 0.0 and w2 >= 0.0:
+                if obs_depth[v, u] > 0.0:
+                    z = 1.0 / (w0 * iza + w1 * izb + w2 * izc)
+                    key = (wp.uint64(z * DEPTH_QUANTUM) << wp.uint64(32)) | wp.uint64(f)
+                    wp.atomic_min(zbuf, p, v * width + u, key)
+            u += stride
+        v += stride
+
+
+@wp.kernel
+def score_zbuffer(
+    T_camera_objects: wp.array2d(dtype=wp.mat44),
+    face_planes: wp.array(dtype=wp.vec4),
+    tri_slot: wp.array(dtype=int),
+    roi: wp.array(dtype=wp.vec4i),
+    plane: wp.mat44,
+    extent: wp.vec2,
+    has_plane: int,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    width: int,
+    obs_depth: wp.array2d(dtype=float),
+    obs_normals: wp.array2d(dtype=wp.vec3),
+    background: wp.array2d(dtype=wp.vec2),
+    mode: int,
+    inv_tau_d: float,
+    inv_tau_n: float,
+    stride: int,
+    threads: int,
+    zbuf: wp.array2d(dtype=wp.uint64),
+    acc: wp.array2d(dtype=wp.float64),
+):
+    """Score particle p's covered ROI grid pixels from its z-buffer and reset them to empty.
+
+    A pixel no face covers renders the static scene alone, whose terms the background already
+    holds: its correction is 0 and it costs one read. A covered one gets the nearest face's exact
+    depth by ray-plane intersection with `face_planes[f]` = (unit normal, offset) in the model
+    frame (n . x = w), compared with the support's."""
+    p, j = wp.tid()
+    r = roi[p]
+    g0 = (r[0] + stride - 1) / stride
+    h0 = (r[1] + stride - 1) / stride
+    w = (r[2] + stride - 1) / stride - g0
+    n = w * ((r[3] + stride - 1) / stride - h0)
+    s1 = wp.float64(0.0)
+    s2 = wp.float64(0.0)
+    i = int(j)
+    while i < n:
+        u = (g0 + i % w) * stride
+        v = (h0 + i / w) * stride
+        D = obs_depth[v, u]
+        if D > 0.0:
+            idx = v * width + u
+            key = zbuf[p, idx]
+            if key != ZBUF_EMPTY:
+                zbuf[p, idx] = ZBUF_EMPTY
+                f = int(key & wp.uint64(0xFFFFFFFF))
+                fp = face_planes[f]
+                T = T_camera_objects[p, tri_slot[f]]
+                nc = wp.transform_vector(T, wp.vec3(fp[0], fp[1], fp[2]))
+                d = pixel_dir(u, v, fx, fy, cx, cy)
+                best = cast_support(d, plane, extent, has_plane)
+                nrm = wp.vec3(0.0, 0.0, 0.0)
+                if best < NO_HIT:
+                    nrm = face_camera(wp.vec3(plane[0, 2], plane[1, 2], plane[2, 2]), d)
+                den = wp.dot(d, nc)
+                if den != 0.0:
+                    t = (fp[3] + wp.dot(nc, wp.vec3(T[0, 3], T[1, 3], T[2, 3]))) / den
+                    if t > 0.0 and t < best:
+                        best = t
+                        nrm = face_camera(nc, d)
+                h = wp.vec4(0.0, 0.0, 0.0, 0.0)
+                if best < NO_HIT:
+                    h = wp.vec4(best, nrm[0], nrm[1], nrm[2])
+                e = pixel_terms(D, obs_normals[v, u], h, mode, inv_tau_d, inv_tau_n)
+                b = background[v, u]
+                s1 += wp.float64(e[0]) - wp.float64(b[0])
+                s2 += wp.float64(e[1]) - wp.float64(b[1])
+        i += threads
+    if s1 != wp.float64(0.0):
+        wp.atomic_add(acc, p, 0, s1)
+    if s2 != wp.float64(0.0):
+        wp.atomic_add(acc, p, 1, s2)
+
+
+@wp.kernel
+def fill_uint64(value: wp.uint64, out: wp.array2d(dtype=wp.uint64)):
+    i, j = wp.tid()
+    out[i, j] = value

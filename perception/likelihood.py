@@ -22,6 +22,13 @@ the particle's ROI pixels (64-bit atomic min of depth | face), then scores those
 (the nearest face's depth recomputed by ray-plane intersection). It writes the ROI part of a
 (P, H*W) uint64 buffer allocated once; triangles reaching behind 1 mm of the camera are dropped.
 
+Strategy "raster2" is "raster" made cheaper: a closed, consistently wound model (trimesh:
+watertight, winding consistent) rasterizes its front faces only; triangles write only pixels inside
+their object's box that hold an observed depth, and the scoring pass resets each covered pixel it
+reads, so the z-buffer is never cleared as a whole; an uncovered pixel scores 0 (the static scene,
+already in the background total) at the cost of one read; the nearest face's depth comes from a
+precomputed (normal, offset) plane per face.
+
 `pixel_stride` s > 1 scores only the pixels whose u and v are multiples of s (a coarse grid of the
 full-resolution observation, s^2 times fewer rays; the sums then run over that grid only, about
 1/s^2 of the full ones): the coarse levels of a coarse-to-fine filter.
@@ -44,7 +51,7 @@ from perception.observation import clean_depth
 from perception.renderer import SceneRenderer
 
 MODES = ("seed", "robust")
-STRATEGIES = ("roi", "raster", "naive")
+STRATEGIES = ("roi", "raster", "raster2", "naive")
 
 
 @dataclass(frozen=True)
@@ -87,6 +94,26 @@ class LikelihoodResult:
     log_weight: np.ndarray
 
 
+def cull_side(mesh) -> int:
+    """+1 if the trimesh `mesh` is closed with outward faces (back faces may be culled), -1 if closed
+    with inward ones, 0 if not closed or not consistently wound (never cull)."""
+    if not (mesh.is_watertight and mesh.is_winding_consistent):
+        return 0
+    v = float(mesh.volume)
+    return 1 if v > 0 else (-1 if v < 0 else 0)
+
+
+def face_planes(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(F, 4) float32 per face: its unit normal n (right-handed winding) and offset w = n . a [m] in
+    the model frame, so its plane is n . x = w; zeros for a degenerate face."""
+    v = np.asarray(vertices, dtype=np.float64)
+    a, b, c = (v[faces[:, i]] for i in range(3))
+    n = np.cross(b - a, c - a)
+    ln = np.linalg.norm(n, axis=1, keepdims=True)
+    n = np.where(ln > 0, n / np.where(ln > 0, ln, 1.0), 0.0)
+    return np.hstack([n, np.einsum("ij,ij->i", n, a)[:, None]]).astype(np.float32)
+
+
 class SceneLikelihood:
     """Scores P whole-scene hypotheses against one depth observation. Allocates once, then launches.
 
@@ -94,7 +121,7 @@ class SceneLikelihood:
     the observation comes from; max_particles: the most particles one evaluate() takes; device:
     "cpu" or "cuda[:N]" (UnknownChoiceError otherwise); T_camera_support (4, 4): the support plane,
     z = 0 of that frame, static known geometry, infinite unless support_half_extents (x, y) [m] make
-    it a finite table top (see `perception.renderer`); strategy: "roi", "raster" or "naive";
+    it a finite table top (see `perception.renderer`); strategy: "roi", "raster", "raster2" or "naive";
     threads_per_particle: ROI walkers per particle (default 512 on CUDA, 1 on the CPU); use_graph:
     capture each iteration in a CUDA graph (CUDA only); pixel_stride: score every s-th pixel.
     """
@@ -143,7 +170,7 @@ class SceneLikelihood:
         self._acc_host = wp.zeros((self.max_particles, 2), dtype=wp.float64, device="cpu", pinned=True) if dev.is_cuda else self._acc
         self._acc_host_np = self._acc_host.numpy()
         self._graphs: dict[int, object] = {}
-        if strategy == "raster":
+        if strategy in ("raster", "raster2"):
             self._build_raster(models, dev)
         self._has_observation = False
         self._mode = kernels.MODE_SEED if params.mode == "seed" else kernels.MODE_ROBUST
@@ -162,6 +189,15 @@ class SceneLikelihood:
         self._tri_slot = wp.array(np.concatenate(slot), dtype=int, device=dev)
         k = self.intrinsics
         self._zbuf = wp.zeros((self.max_particles, k.height * k.width), dtype=wp.uint64, device=dev)
+        if self.strategy == "raster2":
+            self._cull = wp.array(np.array([cull_side(models.mesh(n)) for n in self.object_names], dtype=np.int32),
+                                  dtype=int, device=dev)
+            self._face_planes = wp.array(
+                np.concatenate([face_planes(models.vertices(n), models.faces(n)) for n in self.object_names]),
+                dtype=wp.vec4, device=dev)
+            # raster2 keeps the buffer empty between iterations itself: start it empty
+            wp.launch(kernels.fill_uint64, dim=self._zbuf.shape, inputs=[wp.uint64(2**64 - 1)],
+                      outputs=[self._zbuf], device=dev)
 
     @property
     def _score_consts(self) -> list:
@@ -228,6 +264,25 @@ class SceneLikelihood:
                 kernels.score_raster,
                 dim=(P, self.threads),
                 inputs=[r.T_camera_objects, self._points, self._tris, self._tri_slot, r.roi, r.plane, r.extent,
+                        r.has_plane, *r.camera_args, W, self._obs_depth, self._obs_normals, self._background,
+                        *self._score_consts, self.threads, self._zbuf],
+                outputs=[self._acc],
+                device=self.device,
+            )
+        elif self.strategy == "raster2":
+            W, st = int(k.width), self.pixel_stride
+            wp.launch(
+                kernels.raster_front_faces,
+                dim=(P, self._tris.shape[0]),
+                inputs=[r.T_camera_objects, self._points, self._tris, self._tri_slot, self._cull, r.boxes,
+                        self._obs_depth, *r.camera_args, W, st],
+                outputs=[self._zbuf],
+                device=self.device,
+            )
+            wp.launch(
+                kernels.score_zbuffer,
+                dim=(P, self.threads),
+                inputs=[r.T_camera_objects, self._face_planes, self._tri_slot, r.roi, r.plane, r.extent,
                         r.has_plane, *r.camera_args, W, self._obs_depth, self._obs_normals, self._background,
                         *self._score_consts, self.threads, self._zbuf],
                 outputs=[self._acc],
