@@ -5,20 +5,27 @@ plane, are weighted by the rendered-depth likelihood and resampled (low-variance
 while their diffusion anneals. Beyond the seed:
 
 - depth-seeded initialisation: most position hypotheses come from the points above the plane (and
-  the centroids of their DBSCAN-like clusters), pushed back along the viewing ray by a fraction
-  of the object's radius; half the orientations rest the object on a face of its bounding box;
-- coordinate-wise (per-object) search: an iteration diffuses one object of every particle, so the
-  change of the whole-scene score is that object's doing;
+  the centroids of their connected clusters, the DBSCAN-like step), pushed back along the viewing
+  ray by a fraction of the object's radius; half the orientations rest the object on a face of its
+  bounding box, on the table or (half of those) with its top at the seed point's height (stacks);
+- a per-object annealed search first (`search_fraction` of the iterations): objects in turn,
+  largest first, the ones already searched held at their best pose, the others parked out of
+  view, proposals drawn preferably from the points the placed objects leave unexplained; then the
+  joint filter, which diffuses one object of every particle per iteration (so the change of the
+  whole-scene score is that object's doing) and tests exchanging each pair of objects' places;
 - adaptive annealing of lambda_r: each iteration's scale is the one that leaves a scheduled
   effective sample size (from half the particles down to a tenth), so the filter is independent of
   the likelihood's absolute scale (resolution, pixel counts);
 - physical constraints: a hypothesis whose object sinks into the table, or into another object,
-  beyond a tolerance gets zero weight (exact convex-hull heights; voxel signed-distance grids);
+  beyond a tolerance, or whose object is out of view or wholly hidden behind the observed surface,
+  gets zero weight (exact convex-hull heights; voxel signed-distance grids; probe points);
 - local refinement of the best hypotheses by multi-object point-to-plane ICP (SciPy KD-trees, so
-  it runs where open3d is absent), each observed point pulling on the object nearest to it.
+  it runs where open3d is absent), each observed point pulling on the object nearest to it; the
+  refined hypotheses go back into the particle set after each stage.
 
 The scoring is pluggable: any callable mapping poses (P, K, 4, 4) to log-likelihoods (P,);
-`RenderScorer` wraps `perception.likelihood.SceneLikelihood` (Warp, CPU or CUDA).
+`RenderScorer` wraps `perception.likelihood.SceneLikelihood` (Warp, CPU or CUDA) at a reduced
+resolution (about 140 px focal length by default).
 """
 
 from __future__ import annotations
