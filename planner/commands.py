@@ -13,7 +13,7 @@ def register(subparsers) -> None:
     p.add_argument("problem", help="a PDDL problem file or a shipped scene name (e.g. seed)")
     _add_domain(p)
     p.add_argument("--engine", default="fast-downward", help=f"one of {', '.join(ENGINE_NAMES)}")
-    p.add_argument("--timeout", type=float, default=60.0, help="wall-clock limit [s] (default 60)")
+    p.add_argument("--timeout", type=_positive_seconds, default=60.0, help="wall-clock limit [s] (default 60)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=cmd_plan)
 
@@ -32,12 +32,15 @@ def _add_domain(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--domain", default=None, help="PDDL domain file (default: domain/tabletop.pddl)")
 
 
-def _positive(timeout: float) -> float:
-    from domain.errors import UnknownChoiceError
-
-    if not timeout > 0:
-        raise UnknownChoiceError(f"--timeout must be positive, got {timeout:g}")
-    return timeout
+def _positive_seconds(text: str) -> float:
+    """argparse type of --timeout: a bad value is a usage error (exit 2) naming the value."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+    return value
 
 
 def result_json(result) -> str:
@@ -59,7 +62,7 @@ def result_json(result) -> str:
 def cmd_plan(args) -> int:
     from planner.planning import plan_problem, raise_for_status
 
-    result = plan_problem(args.problem, args.domain, args.engine, _positive(args.timeout))
+    result = plan_problem(args.problem, args.domain, args.engine, args.timeout)
     if args.json and result.status.value != "solved":
         print(result_json(result))
     raise_for_status(result)

@@ -148,3 +148,11 @@ def test_console_script_subprocess(tmp_path):
     run = subprocess.run([str(script), "plan", str(bad)], capture_output=True, text=True, timeout=120)
     assert run.returncode == UnknownObjectError.exit_code
     assert run.stderr.count("\n") == 1 and "q-moon" in run.stderr and "Traceback" not in run.stderr
+
+
+@pytest.mark.parametrize("value", ["-1", "0", "soon"])
+def test_bad_timeout_is_a_usage_error(capsys, value):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["plan", "seed", "--timeout", value])
+    assert exit_info.value.code == 2
+    assert "--timeout" in capsys.readouterr().err
