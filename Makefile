@@ -23,8 +23,12 @@ demo: install
 test: install
 	$(PY) -m pytest -q -p no:cacheprovider tests
 
+# The benchmarks (minutes, not part of the tests); figures go to bench/NOTES.md by hand.
 bench: install
 	$(PY) -m bench.planning
+	$(PY) -m bench.motion
+	$(PY) -m bench.likelihood --device cpu
+	$(PY) -m bench.pose
 
 clean:
 	rm -rf $(VENV) *.egg-info
