@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-DEFAULT_DATA = Path("/work/shared/data/ycbv")
+DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "ycbv"  # ../shared beside the checkout
 RESOLUTIONS = ((640, 480), (320, 240), (160, 120))
 
 

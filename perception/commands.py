@@ -14,7 +14,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-DEFAULT_YCB_MODELS = Path("/work/shared/data/ycbv/models")
+EXAMPLE_YCB_MODELS = "../shared/data/ycbv/models"
 
 
 def register(subparsers) -> None:
@@ -30,7 +30,7 @@ def register(subparsers) -> None:
     e.add_argument("--objects", nargs="+", metavar="NAME", help="objects to estimate (default: all with ground truth)")
     e.add_argument("--synthetic", type=int, default=0, metavar="N", help="also N seeded synthetic scenes")
     e.add_argument("--ycb-models", type=Path, default=None, metavar="DIR",
-                   help=f"meshes to use in synthetic scenes besides boxes and cylinders (e.g. {DEFAULT_YCB_MODELS})")
+                   help=f"meshes to use in synthetic scenes besides boxes and cylinders (e.g. {EXAMPLE_YCB_MODELS})")
     e.add_argument("--workdir", type=Path, default=None, help="where synthetic scenes' meshes go (default: a temp dir)")
     e.add_argument("--csv", type=Path, default=None, help="write the per-object table here")
     _common(e)

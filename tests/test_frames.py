@@ -10,7 +10,7 @@ from domain.errors import InputFileError, ObservationError, SceneFormatError
 from domain.types import CameraIntrinsics, Pose
 from perception import frames as fr
 
-YCBV = Path("/work/shared/data/ycbv/000001")
+from _paths import YCBV_FRAME as YCBV
 
 
 def _frame(rng, h=24, w=32):

@@ -21,7 +21,7 @@ from domain.types import CameraIntrinsics
 from perception.likelihood import LikelihoodParams, SceneLikelihood
 from perception.models import ModelLibrary
 
-FRAME = Path("/work/shared/data/ycbv/000001")
+from _paths import YCBV_FRAME as FRAME
 CROP = (128, 64, 600, 448)  # u0, v0, u1, v1 at full resolution: the three objects with a margin
 
 pytestmark = pytest.mark.skipif(not (FRAME / "frame.json").is_file(), reason="YCB-Video frame not present")

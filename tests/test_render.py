@@ -14,7 +14,7 @@ from domain.types import CameraIntrinsics
 from perception.camera import pixel_rays, project_points, sphere_pixel_box
 from perception.models import ModelLibrary
 
-YCBV = Path("/work/shared/data/ycbv")
+from _paths import YCBV_DIR as YCBV
 INTRINSICS = CameraIntrinsics(fx=180.0, fy=182.0, cx=79.3, cy=60.1, width=160, height=120)
 
 
