@@ -1,0 +1,47 @@
+"""Same seed, same estimate: two separate processes (the cause of the old irreproducibility was
+process-level: open3d's multi-threaded RANSAC plane) give bit-identical poses on the CPU, on the
+real YCB-Video frame (whose cluttered table made open3d's plane differ from run to run)."""
+
+import subprocess
+import sys
+
+import numpy as np
+
+from perception.particle_filter import fit_plane_reproducibly
+from perception.synthetic import PRIMESENSE, synthetic_frame
+
+YCBV = "/work/shared/data/ycbv/000001"
+
+_RUN = """
+import sys, numpy as np
+from perception.frames import read_frame
+from perception.particle_filter import ParticleFilterEstimator
+f = read_frame(sys.argv[1])
+names = sorted(f.ground_truth)
+out = ParticleFilterEstimator(particles=24, iterations=12, refine_top=2).estimate(f, names, np.random.default_rng(3))
+print('RESULT', repr([o.T_camera_object.matrix.round(12).tolist() for o in out.objects]), repr(round(out.score, 9)))
+"""
+
+
+def _frame(tmp_path):
+    from perception.frames import write_frame
+
+    f = synthetic_frame(np.random.default_rng(6), tmp_path / "meshes", n_objects=2, intrinsics=PRIMESENSE.scaled(0.5))
+    return write_frame(f, tmp_path / "frame")
+
+
+def test_two_processes_with_the_same_seed_give_identical_estimates():
+    folder = YCBV
+    outs = [subprocess.run([sys.executable, "-c", _RUN, str(folder)], capture_output=True, text=True, check=True,
+                           cwd=str(__import__("pathlib").Path(__file__).parents[1])).stdout.splitlines()[-1]
+            for _ in range(2)]
+    assert outs[0].startswith('RESULT') and outs[0] == outs[1]
+
+
+def test_the_plane_fit_is_a_function_of_the_generator(tmp_path):
+    from perception.frames import read_frame
+
+    f = read_frame(_frame(tmp_path))
+    a = fit_plane_reproducibly(f.depth, f.intrinsics, np.random.default_rng(0))
+    b = fit_plane_reproducibly(f.depth, f.intrinsics, np.random.default_rng(0))
+    assert np.array_equal(a.normal, b.normal) and a.offset == b.offset and a.inlier_fraction > 0.3
