@@ -231,6 +231,83 @@ def fit_plane_reproducibly(depth: np.ndarray, intrinsics: CameraIntrinsics, rng:
     return SupportPlane(nrm, d, frac, support_frame(nrm, d))
 
 
+# --- constraints on the device -----------------------------------------------------------------
+
+
+class ConstraintKernel:
+    """`ParticleFilter.violation` as one Warp launch (`kernels.scene_violation`) on `device`: the
+    shape priors, plane and depth uploaded once; per call only the poses go over, into buffers
+    that grow to the largest batch seen (no per-iteration allocation beyond that)."""
+
+    def __init__(self, priors: Sequence[ShapePrior], plane: SupportPlane, frame: Frame, min_visible: float,
+                 device: str = "cpu") -> None:
+        import warp as wp
+
+        self.wp, self.device = wp, wp.get_device(device)
+        dev, K = self.device, len(priors)
+
+        def starts(parts):
+            return wp.array(np.cumsum([0] + [len(x) for x in parts]).astype(np.int32), dtype=wp.int32, device=dev)
+
+        def vec3(parts):
+            return wp.array(np.concatenate(parts).astype(np.float32), dtype=wp.vec3, device=dev)
+
+        self.consts = [
+            wp.array(np.array([q.radius for q in priors], np.float32), dtype=float, device=dev),
+            vec3([q.hull for q in priors]), starts([q.hull for q in priors]),
+            vec3([q.probe for q in priors]), vec3([q.probe_normals for q in priors]), starts([q.probe for q in priors]),
+            wp.array(np.concatenate([q.sdf.ravel() for q in priors]).astype(np.float32), dtype=float, device=dev),
+            starts([q.sdf.ravel() for q in priors]),
+            wp.array(np.array([q.sdf.shape for q in priors], np.int32), dtype=wp.vec3i, device=dev),
+            vec3([q.sdf_origin[None] for q in priors]),
+            wp.array(np.array([q.sdf_pitch for q in priors], np.float32), dtype=float, device=dev),
+            wp.array(np.asarray(frame.depth, np.float32), dtype=float, device=dev),
+        ]
+        k = frame.intrinsics
+        self.scalars = [float(k.fx), float(k.fy), float(k.cx), float(k.cy), wp.vec3(*plane.normal.astype(np.float32)),
+                        float(plane.offset), float(min_visible)]
+        self.K = K
+        self._active = wp.zeros(K, dtype=wp.int32, device=dev)
+        self._cap = 0
+
+    def _grow(self, P: int) -> None:
+        wp, dev, K = self.wp, self.device, self.K
+        self._cap = P
+        self._R = wp.zeros((P, K), dtype=wp.mat33, device=dev)
+        self._t = wp.zeros((P, K), dtype=wp.vec3, device=dev)
+        self._out = wp.zeros((P, K), dtype=float, device=dev)
+        pinned = dev.is_cuda
+        self._R_host = wp.zeros((P, K), dtype=wp.mat33, device="cpu", pinned=pinned)
+        self._t_host = wp.zeros((P, K), dtype=wp.vec3, device="cpu", pinned=pinned)
+        self._out_host = wp.zeros((P, K), dtype=float, device="cpu", pinned=pinned)
+
+    def __call__(self, T: np.ndarray, active: Sequence[bool]) -> np.ndarray:
+        """Worst violation [m] per scene (P,) of poses T (P, K, 4, 4), before the tolerance."""
+        wp = self.wp
+        P = len(T)
+        if P > self._cap:
+            self._grow(max(P, 2 * self._cap))
+        self._R_host.numpy()[:P] = T[:, :, :3, :3]
+        self._t_host.numpy()[:P] = T[:, :, :3, 3]
+        self._active.assign(np.asarray(active, dtype=np.int32))
+        R, t, out = self._R[:P], self._t[:P], self._out[:P]
+        if self.device.is_cpu:
+            R, t = self._R_host[:P], self._t_host[:P]
+        else:
+            wp.copy(self._R, self._R_host, count=P * self.K)
+            wp.copy(self._t, self._t_host, count=P * self.K)
+        from perception import kernels
+
+        wp.launch(kernels.scene_violation, dim=(P, self.K), inputs=[R, t, self._active, *self.consts, *self.scalars],
+                  outputs=[out], device=self.device)
+        host = out.numpy() if self.device.is_cpu else None
+        if host is None:
+            wp.copy(self._out_host, self._out, count=P * self.K)
+            wp.synchronize_device(self.device)
+            host = self._out_host.numpy()[:P]
+        return host.max(axis=1).astype(np.float64)
+
+
 # --- scorers ----------------------------------------------------------------------------------
 
 
@@ -267,8 +344,10 @@ class RenderScorer:
         step = int(round(1 / f))
         self.intrinsics = scaled_intrinsics(frame.intrinsics, step, depth.shape[0], depth.shape[1])
         self.depth = depth
+        # raster2 is ~4.7x faster than roi on an H100 at 160x120; roi wins on the CPU's small images
+        strategy = "raster2" if str(device).startswith("cuda") else "roi"
         self.likelihood = SceneLikelihood(models, list(names), self.intrinsics, max_particles, device=device,
-                                          T_camera_support=plane.T_camera_support.matrix)
+                                          T_camera_support=plane.T_camera_support.matrix, strategy=strategy)
         self.likelihood.set_observation(depth, self._normals(depth))
         self.max_particles = max_particles
 
@@ -349,6 +428,8 @@ class ParticleFilter:
                 res = 1.0 / max(1, int(round(frame.intrinsics.fx / params.focal)))
             scorer = RenderScorer(models, self.names, frame, self.plane, params.particles, res, device)
         self.scorer = scorer
+        dev = scorer.likelihood.device.alias if isinstance(scorer, RenderScorer) else device
+        self.constraint_kernel = ConstraintKernel(self.priors, self.plane, frame, params.min_visible, str(dev))
 
     # -- observation-derived hypotheses --
 
@@ -464,7 +545,14 @@ class ParticleFilter:
     # -- constraints --
 
     def violation(self, T: np.ndarray) -> np.ndarray:
-        """Worst penetration beyond tolerance [m] per particle (P,): into the table or between objects."""
+        """Worst penetration beyond tolerance [m] per particle (P,): into the table or between
+        objects, or 1 for an object out of view or hidden (the Warp kernel; `violation_reference`
+        is the NumPy original it is tested against)."""
+        worst = self.constraint_kernel(np.asarray(T), self._active)
+        return np.maximum(worst - self.params.penetration, 0.0)
+
+    def violation_reference(self, T: np.ndarray) -> np.ndarray:
+        """`violation` in NumPy: the slow reference."""
         P, K = T.shape[:2]
         worst = np.zeros(P)
         nrm = self.plane.normal
