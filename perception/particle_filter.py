@@ -521,9 +521,7 @@ class ParticleFilter:
         nr = int(rest.sum())
         if nr:
             nrm = self.plane.normal
-            axes = prior.face_axes[rng.integers(6, size=nr)]
-            for i, (j, a) in enumerate(zip(np.nonzero(rest)[0], axes)):
-                R[j] = _align(a, -nrm)  # this model axis points into the table
+            R[rest] = self._face_down(k)[rng.integers(6, size=nr)]  # this model axis points into the table
             R[rest] = exp_so3(nrm[None] * rng.uniform(0, 2 * np.pi, size=(nr, 1))) @ R[rest]
             # drop onto the plane: lowest hull point at height 0
             up = np.einsum("nij,hj->nhi", R[rest], prior.hull) @ nrm
@@ -541,6 +539,13 @@ class ParticleFilter:
         T[:, :3, :3] = R
         T[:, :3, 3] = pos
         return T
+
+    def _face_down(self, k: int) -> np.ndarray:
+        """The 6 rotations (6, 3, 3) turning each of object k's box-face axes into the table."""
+        cache = self.__dict__.setdefault("_face_down_cache", {})
+        if k not in cache:
+            cache[k] = np.stack([_align(a, -self.plane.normal) for a in self.priors[k].face_axes])
+        return cache[k]
 
     # -- constraints --
 
