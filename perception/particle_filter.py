@@ -269,6 +269,7 @@ class ConstraintKernel:
         self.K = K
         self._active = wp.zeros(K, dtype=wp.int32, device=dev)
         self._cap = 0
+        self.staged = dev.is_cuda  # poses through pinned host buffers and copies (the CPU reads them in place)
 
     def _grow(self, P: int) -> None:
         wp, dev, K = self.wp, self.device, self.K
@@ -291,7 +292,7 @@ class ConstraintKernel:
         self._t_host.numpy()[:P] = T[:, :, :3, 3]
         self._active.assign(np.asarray(active, dtype=np.int32))
         R, t, out = self._R[:P], self._t[:P], self._out[:P]
-        if self.device.is_cpu:
+        if not self.staged:
             R, t = self._R_host[:P], self._t_host[:P]
         else:
             wp.copy(self._R, self._R_host, count=P * self.K)
@@ -300,7 +301,7 @@ class ConstraintKernel:
 
         wp.launch(kernels.scene_violation, dim=(P, self.K), inputs=[R, t, self._active, *self.consts, *self.scalars],
                   outputs=[out], device=self.device)
-        host = out.numpy() if self.device.is_cpu else None
+        host = None if self.staged else out.numpy()
         if host is None:
             wp.copy(self._out_host, self._out, count=P * self.K)
             wp.synchronize_device(self.device)

@@ -28,13 +28,17 @@ def _random_scenes(gt, rng, P=400):
     return T
 
 
-@pytest.mark.parametrize("active", [(True, True, True), (True, False, True)])
-def test_constraint_kernel_matches_the_numpy_reference(pf, active):
+@pytest.mark.parametrize("active,staged", [((True, True, True), False), ((True, False, True), False),
+                                           ((True, True, True), True)])
+def test_constraint_kernel_matches_the_numpy_reference(pf, active, staged):
+    """staged: the CUDA path's host staging buffers and copies, exercised on the CPU device."""
     pf, gt = pf
     T = _random_scenes(gt, np.random.default_rng(5))
     pf._active = list(active)
-    fast, ref = pf.violation(T), pf.violation_reference(T)
-    pf._active = [True] * 3
+    pf.constraint_kernel.staged = staged
+    fast, ref = pf.violation(T[:150]), pf.violation_reference(T[:150])  # a smaller batch first: buffers grow
+    fast, ref = np.concatenate([fast, pf.violation(T[150:])]), np.concatenate([ref, pf.violation_reference(T[150:])])
+    pf._active, pf.constraint_kernel.staged = [True] * 3, False
     # every kind of outcome occurs: feasible, penetration depths, and the 1.0 of out-of-view/hidden
     assert np.mean(ref == 0) > 0.05 and np.mean((ref > 0) & (ref < 0.9)) > 0.05 and np.mean(ref > 0.9) > 0.05
     # float32 on the device against float64: a rounding tie may flip a voxel or a probe, nothing more
