@@ -3,6 +3,7 @@
     .venv/bin/python -m bench.pose                       # CPU, the real YCB-Video frame
     .venv/bin/python -m bench.pose --device cuda:0       # GPU sweep of particles x iterations
     .venv/bin/python -m bench.pose --synthetic 5         # also 5 synthetic scenes (needs open3d)
+    .venv/bin/python -m bench.pose --profile ...         # + where the first run's seconds go (cProfile)
 
 Runs with only numpy, scipy, warp and trimesh importable (no open3d, matplotlib or tqdm): the
 support plane, normals and refinement fall back to their NumPy/SciPy paths. A warm-up run (kernel
@@ -57,6 +58,26 @@ def run_one(frame, names, meshes, device: str, particles: int, iterations: int, 
             "all_below_1cm": bool(all(e < 0.01 for e in errs.values()))}
 
 
+def _profile(frame, names, meshes, device, particles, iterations, resolution, seed) -> str:
+    """The cumulative seconds of the filter's parts in one run (cProfile), as text; also written to
+    $OUT/pose_profile.txt."""
+    import cProfile
+    import io
+    import pstats
+
+    prof = cProfile.Profile()
+    prof.enable()
+    run_one(frame, names, meshes, device, particles, iterations, resolution, seed)
+    prof.disable()
+    buf = io.StringIO()
+    pstats.Stats(prof, stream=buf).sort_stats("cumulative").print_stats(r"perception|warp.*(launch|synchronize)", 30)
+    text = f"# profile of {particles}x{iterations} seed {seed} on {device}\n" + buf.getvalue()
+    if os.environ.get("OUT"):
+        Path(os.environ["OUT"]).mkdir(parents=True, exist_ok=True)
+        (Path(os.environ["OUT"]) / "pose_profile.txt").write_text(text)
+    return text
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--device", default="cpu")
@@ -66,6 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--resolution", type=float, default=None, help="likelihood image scale (default: auto, ~140 px focal)")
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--synthetic", type=int, default=0, help="also N synthetic scenes (seed 0..N-1; needs open3d)")
+    ap.add_argument("--profile", action="store_true", help="profile the first timed run (its seconds are inflated)")
     args = ap.parse_args(argv)
 
     from perception.frames import load_meshes, read_frame
@@ -96,6 +118,8 @@ def main(argv: list[str] | None = None) -> int:
         meshes = load_meshes(frame, names)
         for P, N in configs:
             for seed in range(args.seeds if label == label0 else 1):
+                if args.profile and not results:
+                    print(_profile(frame, names, meshes, args.device, P, N, args.resolution, seed))
                 r = run_one(frame, names, meshes, args.device, P, N, args.resolution, seed)
                 r["frame"] = label
                 results.append(r)
