@@ -309,6 +309,43 @@ class ConstraintKernel:
         return host.max(axis=1).astype(np.float64)
 
 
+class NearestPoints:
+    """The ICP's correspondence search, `cKDTree(points).query(query, distance_upper_bound=d)`'s
+    (distance, index) answer (inf and len(points) where none is that near), by the brute-force
+    Warp kernel `kernels.nearest_point` on `device` (buffers grow to the largest call)."""
+
+    def __init__(self, device: str) -> None:
+        import warp as wp
+
+        self.wp, self.device = wp, wp.get_device(device)
+        self._cap_q = self._cap_p = 0
+
+    def _buffers(self, nq: int, npts: int) -> None:
+        wp, dev = self.wp, self.device
+        if nq > self._cap_q:
+            self._cap_q = max(nq, 2 * self._cap_q)
+            self._q = wp.zeros(self._cap_q, dtype=wp.vec3, device=dev)
+            self._idx = wp.zeros(self._cap_q, dtype=wp.int32, device=dev)
+            self._d2 = wp.zeros(self._cap_q, dtype=float, device=dev)
+        if npts > self._cap_p:
+            self._cap_p = max(npts, 2 * self._cap_p)
+            self._p = wp.zeros(self._cap_p, dtype=wp.vec3, device=dev)
+
+    def __call__(self, points: np.ndarray, query: np.ndarray, max_distance: float) -> tuple[np.ndarray, np.ndarray]:
+        wp = self.wp
+        nq, npts = len(query), len(points)
+        self._buffers(nq, npts)
+        self._q.assign(np.pad(np.asarray(query, np.float32), ((0, self._cap_q - nq), (0, 0))))
+        self._p.assign(np.pad(np.asarray(points, np.float32), ((0, self._cap_p - npts), (0, 0))))
+        from perception import kernels
+
+        wp.launch(kernels.nearest_point, dim=nq, inputs=[self._q, self._p, npts, float(max_distance) ** 2],
+                  outputs=[self._idx, self._d2], device=self.device)
+        idx = self._idx.numpy()[:nq].astype(np.int64)
+        dist = np.where(idx < npts, np.sqrt(self._d2.numpy()[:nq].astype(np.float64)), np.inf)
+        return dist, idx
+
+
 # --- scorers ----------------------------------------------------------------------------------
 
 
@@ -431,6 +468,8 @@ class ParticleFilter:
         self.scorer = scorer
         dev = scorer.likelihood.device.alias if isinstance(scorer, RenderScorer) else device
         self.constraint_kernel = ConstraintKernel(self.priors, self.plane, frame, params.min_visible, str(dev))
+        # ICP correspondences: a KD-tree on the CPU, brute force on a GPU (None: the KD-tree)
+        self.nearest = NearestPoints(str(dev)) if str(dev).startswith("cuda") else None
 
     # -- observation-derived hypotheses --
 
@@ -850,7 +889,10 @@ class ParticleFilter:
             X, Nn, O = np.concatenate(pts), np.concatenate(nrms), np.concatenate(owner)
             if len(X) == 0:
                 break
-            dist, j = cKDTree(X).query(obs, k=1, distance_upper_bound=dmax)
+            if self.nearest is not None:
+                dist, j = self.nearest(X, obs, dmax)
+            else:
+                dist, j = cKDTree(X).query(obs, k=1, distance_upper_bound=dmax)
             ok = np.isfinite(dist)
             for k in range(K) if movable is None else movable:
                 sel = ok & (O[np.minimum(j, len(X) - 1)] == k)
