@@ -81,3 +81,27 @@ def test_icp_with_the_kernel_correspondences_matches_the_kd_tree_icp(pf):
         pf.nearest = None
     assert np.abs(ref - start).max() > 1e-3  # ICP moved the objects
     assert np.abs(fast - ref).max() < 1e-4
+
+
+def test_the_estimator_runs_with_only_numpy_scipy_warp_and_trimesh():
+    """The GPU machine has no open3d (nor the robot libraries): plane, normals, constraints and ICP
+    must all take their NumPy/SciPy/Warp paths there."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = """
+import sys
+for m in ("open3d", "pinocchio", "ompl", "coal", "fcl", "matplotlib", "tqdm", "PIL"):
+    sys.modules[m] = None
+import numpy as np
+from perception.frames import read_frame
+from perception.particle_filter import ParticleFilterEstimator
+f = read_frame("/work/shared/data/ycbv/000001")
+out = ParticleFilterEstimator(particles=16, iterations=6, refine_top=1).estimate(f, sorted(f.ground_truth), np.random.default_rng(0))
+assert np.isfinite(out.score)
+print("ok")
+"""
+    out = subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).resolve().parents[1], capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr[-2000:]
