@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-YCBV = Path("/work/shared/data/ycbv/000001")
+YCBV = Path(__file__).resolve().parents[2] / "shared" / "data" / "ycbv" / "000001"  # ../shared beside the checkout
 CPU_CONFIGS = ((100, 150),)
 GPU_CONFIGS = ((625, 400), (300, 200), (200, 120), (100, 80))
 

@@ -42,7 +42,7 @@ from domain.types import CameraIntrinsics, ObjectEstimate, Pose, SceneEstimate
 from perception.frames import Frame
 from perception.plugin import PoseEstimator, Progress
 from perception.resampling import effective_sample_size, normalized_weights, systematic_resample
-from perception.support import SupportPlane, _ransac_numpy, depth_points, support_frame
+from perception.support import SupportPlane, depth_points, fit_support_plane
 
 Scorer = Callable[[np.ndarray], np.ndarray]
 
@@ -195,40 +195,6 @@ class ShapePrior:
         idx = np.clip(idx, 0, shape - 1)
         d = self.sdf[idx[..., 0], idx[..., 1], idx[..., 2]]
         return np.where(inside, d, self.sdf_pitch)
-
-
-# --- the support plane ------------------------------------------------------------------------
-
-
-def fit_plane_reproducibly(depth: np.ndarray, intrinsics: CameraIntrinsics, rng: np.random.Generator, *,
-                           threshold: float = 0.006, iterations: int = 400, max_points: int = 20000) -> SupportPlane:
-    """The dominant plane of the depth, as `perception.support.fit_support_plane` finds it but
-    always by the NumPy RANSAC on the passed generator: open3d's `segment_plane` runs its RANSAC
-    on several threads and, seeded or not, returns a different plane from run to run, which made
-    whole estimates irreproducible (the filter's every step hangs on the plane)."""
-    pts = depth_points(depth, intrinsics)
-    if len(pts) < 3:
-        raise ObservationError("too few valid depth pixels to find the support plane")
-    if len(pts) > max_points:
-        pts = pts[rng.choice(len(pts), max_points, replace=False)]
-    found = _ransac_numpy(pts, threshold, iterations, rng)
-    if found is None:
-        raise ObservationError("no support plane found in the depth image")
-    nrm, d = found
-    for _ in range(2):  # least-squares refinement on the inliers
-        q = pts[np.abs(pts @ nrm + d) < threshold]
-        if len(q) < 3:
-            break
-        c = q.mean(axis=0)
-        n2 = np.linalg.svd(q - c, full_matrices=False)[2][2]
-        nrm = n2 if n2 @ nrm > 0 else -n2
-        d = -float(nrm @ c)
-    if d < 0:  # the camera (origin) on the positive side
-        nrm, d = -nrm, -d
-    frac = float(np.mean(np.abs(pts @ nrm + d) < threshold))
-    if frac < 0.05:
-        raise ObservationError(f"no support plane: the best plane holds only {frac:.1%} of the depth points")
-    return SupportPlane(nrm, d, frac, support_frame(nrm, d))
 
 
 # --- constraints on the device -----------------------------------------------------------------
@@ -454,7 +420,7 @@ class ParticleFilter:
         self.params = params
         self.rng = rng
         self.frame = frame
-        self.plane = plane if plane is not None else fit_plane_reproducibly(frame.depth, frame.intrinsics, rng)
+        self.plane = plane if plane is not None else fit_support_plane(frame.depth, frame.intrinsics, rng)
         self.priors = [ShapePrior(meshes[n], rng) for n in self.names]
         self._foreground()
         if scorer is None:

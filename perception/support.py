@@ -1,9 +1,9 @@
 """The support (table) plane found in the depth, and a world frame put on it.
 
 Where the camera pose in the robot base is unknown, the world is the table: origin under the view,
-z along the plane normal towards the camera, so objects rest at z >= 0. RANSAC by open3d's
-`segment_plane` where open3d is installed (seeded from the passed generator), else the same
-three-point RANSAC in NumPy; either way refined by least squares on the inliers.
+z along the plane normal towards the camera, so objects rest at z >= 0. Three-point RANSAC in NumPy
+on the passed generator (reproducible), or open3d's `segment_plane` on request; either way refined
+by least squares on the inliers.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from domain.errors import ObservationError
+from domain.errors import ObservationError, UnknownChoiceError, choices_message
 from domain.types import CameraIntrinsics, Pose
 
 
@@ -64,14 +64,22 @@ def fit_support_plane(
     threshold: float = 0.006,
     iterations: int = 400,
     max_points: int = 20000,
+    method: str = "numpy",
 ) -> SupportPlane:
-    """The dominant plane of the depth image (`threshold` [m] inlier distance), as a `SupportPlane`."""
+    """The dominant plane of the depth image (`threshold` [m] inlier distance), as a `SupportPlane`.
+
+    `method` "numpy" (default) runs RANSAC on the passed generator, so the same seed gives the same
+    plane; "open3d" uses `segment_plane`, whose multi-threaded RANSAC can return a different plane
+    from run to run even when seeded (seen on the real YCB-Video frame: 1 run in 9).
+    """
+    if method not in ("numpy", "open3d"):
+        raise UnknownChoiceError(choices_message("plane-fitting method", method, ["numpy", "open3d"]))
     pts = depth_points(depth, intrinsics)
     if len(pts) < 3:
         raise ObservationError("too few valid depth pixels to find the support plane")
     if len(pts) > max_points:
         pts = pts[rng.choice(len(pts), max_points, replace=False)]
-    try:
+    if method == "open3d":
         import open3d as o3d
 
         o3d.utility.random.seed(int(rng.integers(0, 2**31 - 1)))
@@ -80,22 +88,22 @@ def fit_support_plane(
         nrm, d = np.asarray(model[:3], dtype=np.float64), float(model[3])
         s = np.linalg.norm(nrm)
         nrm, d = nrm / s, d / s
-    except ImportError:
+    else:
         found = _ransac_numpy(pts, threshold, iterations, rng)
         if found is None:
-            raise ObservationError("no support plane found in the depth image") from None
+            raise ObservationError("no support plane found in the depth image")
         nrm, d = found
-    inliers = np.abs(pts @ nrm + d) < threshold
-    if inliers.sum() >= 3:  # least-squares refinement on the inliers
-        q = pts[inliers]
+    for _ in range(2):  # least-squares refinement on the inliers
+        q = pts[np.abs(pts @ nrm + d) < threshold]
+        if len(q) < 3:
+            break
         c = q.mean(axis=0)
-        _, _, vt = np.linalg.svd(q - c, full_matrices=False)
-        n2 = vt[2] if vt[2] @ nrm > 0 else -vt[2]
-        nrm, d = n2, -float(n2 @ c)
-        inliers = np.abs(pts @ nrm + d) < threshold
+        n2 = np.linalg.svd(q - c, full_matrices=False)[2][2]
+        nrm = n2 if n2 @ nrm > 0 else -n2
+        d = -float(nrm @ c)
     if d < 0:  # make the camera (origin) lie on the positive side
         nrm, d = -nrm, -d
-    frac = float(inliers.mean())
+    frac = float(np.mean(np.abs(pts @ nrm + d) < threshold))
     if frac < 0.05:
         raise ObservationError(f"no support plane: the best plane holds only {frac:.1%} of the depth points")
     return SupportPlane(nrm, d, frac, support_frame(nrm, d))

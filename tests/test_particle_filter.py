@@ -22,7 +22,9 @@ from perception.particle_filter import (
 from perception.synthetic import PRIMESENSE, synthetic_frame
 
 SMALL = PRIMESENSE.scaled(0.5)
-YCBV = "/work/shared/data/ycbv/000001"
+from _paths import YCBV_FRAME
+
+YCBV = str(YCBV_FRAME)
 
 
 def test_exp_so3_matches_scipy():

@@ -7,10 +7,10 @@ import sys
 
 import numpy as np
 
-from perception.particle_filter import fit_plane_reproducibly
+from perception.support import fit_support_plane
 from perception.synthetic import PRIMESENSE, synthetic_frame
 
-YCBV = "/work/shared/data/ycbv/000001"
+from _paths import YCBV_FRAME as YCBV
 
 _RUN = """
 import sys, numpy as np
@@ -42,6 +42,20 @@ def test_the_plane_fit_is_a_function_of_the_generator(tmp_path):
     from perception.frames import read_frame
 
     f = read_frame(_frame(tmp_path))
-    a = fit_plane_reproducibly(f.depth, f.intrinsics, np.random.default_rng(0))
-    b = fit_plane_reproducibly(f.depth, f.intrinsics, np.random.default_rng(0))
+    a = fit_support_plane(f.depth, f.intrinsics, np.random.default_rng(0))
+    b = fit_support_plane(f.depth, f.intrinsics, np.random.default_rng(0))
     assert np.array_equal(a.normal, b.normal) and a.offset == b.offset and a.inlier_fraction > 0.3
+
+
+def test_an_unknown_plane_method_names_the_valid_ones(tmp_path):
+    import pytest
+
+    from domain.errors import UnknownChoiceError
+    from perception.frames import read_frame
+
+    f = read_frame(_frame(tmp_path))
+    with pytest.raises(UnknownChoiceError, match="numpy, open3d"):
+        fit_support_plane(f.depth, f.intrinsics, np.random.default_rng(0), method="hough")
+    o3d_plane = fit_support_plane(f.depth, f.intrinsics, np.random.default_rng(0), method="open3d")
+    np_plane = fit_support_plane(f.depth, f.intrinsics, np.random.default_rng(0))
+    assert abs(float(o3d_plane.normal @ np_plane.normal)) > 0.999  # the same table, whichever way found

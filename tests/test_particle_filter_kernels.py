@@ -97,11 +97,13 @@ for m in ("open3d", "pinocchio", "ompl", "coal", "fcl", "matplotlib", "tqdm", "P
 import numpy as np
 from perception.frames import read_frame
 from perception.particle_filter import ParticleFilterEstimator
-f = read_frame("/work/shared/data/ycbv/000001")
+f = read_frame(sys.argv[1])
 out = ParticleFilterEstimator(particles=16, iterations=6, refine_top=1).estimate(f, sorted(f.ground_truth), np.random.default_rng(0))
 assert np.isfinite(out.score)
 print("ok")
 """
-    out = subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).resolve().parents[1], capture_output=True,
+    from _paths import YCBV_FRAME
+
+    out = subprocess.run([sys.executable, "-c", code, str(YCBV_FRAME)], cwd=Path(__file__).resolve().parents[1], capture_output=True,
                          text=True, timeout=300)
     assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr[-2000:]
