@@ -7,9 +7,8 @@ the (P,) results copied back, synchronised). Scene: the real YCB-Video frame 000
 first full-resolution strategy's (NaN for a strided one, a different sum); graph ms: the captured
 iteration replayed alone, without the host copies (CUDA graphs only). Strategies, in the same run: "naive" (one thread per pixel, every pixel
 cast against every object's BVH, atomics per particle), "roi" (fused render-and-score over each
-particle's projected bounding spheres), "raster" (triangles into a per-particle ROI z-buffer, then
-scored), "raster2" (raster with back faces of closed models culled, only observed pixels written,
-only covered pixels scored, no clearing pass), "+graph" (captured in a CUDA graph); "/sN"
+particle's projected bounding spheres), "raster" (front faces into a per-particle z-buffer,
+only observed pixels written, only covered pixels scored, no clearing pass), "+graph" (captured in a CUDA graph); "/sN"
 appended scores only every N-th pixel of every N-th row (the coarse levels of coarse-to-fine).
 
     .venv/bin/python -m bench.likelihood --device cpu            # 25 particles by default
@@ -99,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--particles", type=int, default=None, help="default: 625 on CUDA, 25 on the CPU")
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
     ap.add_argument("--strategies", default=None,
-                    help="comma list of naive, roi, raster, raster2 (+graph: in a CUDA graph); a suffix /sN scores every "
+                    help="comma list of naive, roi, raster (+graph: in a CUDA graph); a suffix /sN scores every "
                          "N-th pixel (pixel_stride)")
     ap.add_argument("--threads", default="", help="comma list of threads per particle to sweep (roi)")
     ap.add_argument("--resolutions", default="640x480,320x240,160x120")
@@ -117,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     dev = resolve_device(args.device)
     cuda = dev.is_cuda
     P = args.particles or (625 if cuda else 25)
-    strategies = (args.strategies or ("roi+graph,raster+graph,raster2+graph" if cuda else "naive,roi,raster,raster2")).split(",")
+    strategies = (args.strategies or ("naive,roi+graph,raster+graph,raster+graph/s2" if cuda else "naive,roi,raster")).split(",")
     min_time = args.min_time if args.min_time is not None else (1.0 if cuda else 2.0)
     rng = np.random.default_rng(args.seed)
     f, names, lib, T0, T_support = load_scene(args.data, rng)

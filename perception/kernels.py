@@ -400,165 +400,10 @@ def score_naive(
         wp.atomic_add(acc, p, 1, wp.float64(e[1]))
 
 
-# --- rasterized variant: triangles into a per-particle z-buffer over the ROI, then scored -------
+# --- rasterized variant: front faces into a per-particle z-buffer, only covered pixels scored ---
 
 ZBUF_EMPTY = wp.constant(wp.uint64(0xFFFFFFFFFFFFFFFF))
 DEPTH_QUANTUM = wp.constant(1.0e7)  # z-buffer key resolution: 1e-7 m (keys order faces by depth)
-
-
-@wp.kernel
-def clear_zbuffer(roi: wp.array(dtype=wp.vec4i), width: int, stride: int, threads: int, zbuf: wp.array2d(dtype=wp.uint64)):
-    """Empty the z-buffer entries of particle p's ROI grid pixels (and only those)."""
-    p, j = wp.tid()
-    r = roi[p]
-    g0 = (r[0] + stride - 1) / stride
-    h0 = (r[1] + stride - 1) / stride
-    w = (r[2] + stride - 1) / stride - g0
-    n = w * ((r[3] + stride - 1) / stride - h0)
-    i = int(j)
-    while i < n:
-        u = (g0 + i % w) * stride
-        v = (h0 + i / w) * stride
-        zbuf[p, v * width + u] = ZBUF_EMPTY
-        i += threads
-
-
-@wp.kernel
-def raster_triangles(
-    T_camera_objects: wp.array2d(dtype=wp.mat44),
-    points: wp.array(dtype=wp.vec3),
-    tris: wp.array(dtype=wp.vec3i),
-    tri_slot: wp.array(dtype=int),
-    fx: float,
-    fy: float,
-    cx: float,
-    cy: float,
-    width: int,
-    height: int,
-    stride: int,
-    zbuf: wp.array2d(dtype=wp.uint64),
-):
-    """Thread (p, f): triangle f of particle p into the z-buffer, at every grid pixel centre inside it.
-
-    The key is (depth quantised to DEPTH_QUANTUM) << 32 | f, so an atomic min keeps the nearest
-    face. Pixel centres on a shared edge go to both faces (no cracks). A triangle reaching behind
-    1 mm of the camera is dropped (the ray-cast strategies handle that case)."""
-    p, f = wp.tid()
-    T = T_camera_objects[p, tri_slot[f]]
-    tri = tris[f]
-    a = wp.transform_point(T, points[tri[0]])
-    b = wp.transform_point(T, points[tri[1]])
-    c = wp.transform_point(T, points[tri[2]])
-    if a[2] <= 1.0e-3 or b[2] <= 1.0e-3 or c[2] <= 1.0e-3:
-        return
-    ax = fx * a[0] / a[2] + cx
-    ay = fy * a[1] / a[2] + cy
-    bx = fx * b[0] / b[2] + cx
-    by = fy * b[1] / b[2] + cy
-    qx = fx * c[0] / c[2] + cx
-    qy = fy * c[1] / c[2] + cy
-    area = (bx - ax) * (qy - ay) - (by - ay) * (qx - ax)
-    if wp.abs(area) < 1.0e-12:
-        return
-    u0 = wp.max(int(wp.ceil(wp.min(ax, wp.min(bx, qx)))), 0)
-    u1 = wp.min(int(wp.floor(wp.max(ax, wp.max(bx, qx)))), width - 1)
-    v0 = wp.max(int(wp.ceil(wp.min(ay, wp.min(by, qy)))), 0)
-    v1 = wp.min(int(wp.floor(wp.max(ay, wp.max(by, qy)))), height - 1)
-    u0 = ((u0 + stride - 1) / stride) * stride
-    v0 = ((v0 + stride - 1) / stride) * stride
-    inv = 1.0 / area
-    v = int(v0)
-    while v <= v1:
-        u = int(u0)
-        while u <= u1:
-            px = float(u)
-            py = float(v)
-            w0 = ((bx - px) * (qy - py) - (by - py) * (qx - px)) * inv
-            w1 = ((qx - px) * (ay - py) - (qy - py) * (ax - px)) * inv
-            w2 = 1.0 - w0 - w1
-            if w0 >= 0.0 and w1 >= 0.0 and w2 >= 0.0:
-                z = 1.0 / (w0 / a[2] + w1 / b[2] + w2 / c[2])
-                key = (wp.uint64(z * DEPTH_QUANTUM) << wp.uint64(32)) | wp.uint64(f)
-                wp.atomic_min(zbuf, p, v * width + u, key)
-            u += stride
-        v += stride
-
-
-@wp.kernel
-def score_raster(
-    T_camera_objects: wp.array2d(dtype=wp.mat44),
-    points: wp.array(dtype=wp.vec3),
-    tris: wp.array(dtype=wp.vec3i),
-    tri_slot: wp.array(dtype=int),
-    roi: wp.array(dtype=wp.vec4i),
-    plane: wp.mat44,
-    extent: wp.vec2,
-    has_plane: int,
-    fx: float,
-    fy: float,
-    cx: float,
-    cy: float,
-    width: int,
-    obs_depth: wp.array2d(dtype=float),
-    obs_normals: wp.array2d(dtype=wp.vec3),
-    background: wp.array2d(dtype=wp.vec2),
-    mode: int,
-    inv_tau_d: float,
-    inv_tau_n: float,
-    stride: int,
-    threads: int,
-    zbuf: wp.array2d(dtype=wp.uint64),
-    acc: wp.array2d(dtype=wp.float64),
-):
-    """Score particle p's ROI grid pixels from its z-buffer, as `score_roi` does from its rays: the
-    nearest face's depth is recomputed exactly (ray-plane) and its normal from its vertices."""
-    p, j = wp.tid()
-    r = roi[p]
-    g0 = (r[0] + stride - 1) / stride
-    h0 = (r[1] + stride - 1) / stride
-    w = (r[2] + stride - 1) / stride - g0
-    n = w * ((r[3] + stride - 1) / stride - h0)
-    s1 = wp.float64(0.0)
-    s2 = wp.float64(0.0)
-    i = int(j)
-    while i < n:
-        u = (g0 + i % w) * stride
-        v = (h0 + i / w) * stride
-        D = obs_depth[v, u]
-        if D > 0.0:
-            d = pixel_dir(u, v, fx, fy, cx, cy)
-            best = cast_support(d, plane, extent, has_plane)
-            nrm = wp.vec3(0.0, 0.0, 0.0)
-            if best < NO_HIT:
-                nrm = face_camera(wp.vec3(plane[0, 2], plane[1, 2], plane[2, 2]), d)
-            key = zbuf[p, v * width + u]
-            if key != ZBUF_EMPTY:
-                f = int(key & wp.uint64(0xFFFFFFFF))
-                T = T_camera_objects[p, tri_slot[f]]
-                tri = tris[f]
-                a = wp.transform_point(T, points[tri[0]])
-                fn = wp.cross(wp.transform_point(T, points[tri[1]]) - a, wp.transform_point(T, points[tri[2]]) - a)
-                den = wp.dot(d, fn)
-                if den != 0.0:
-                    t = wp.dot(a, fn) / den
-                    if t > 0.0 and t < best:
-                        best = t
-                        nrm = face_camera(fn, d)
-            h = wp.vec4(0.0, 0.0, 0.0, 0.0)
-            if best < NO_HIT:
-                h = wp.vec4(best, nrm[0], nrm[1], nrm[2])
-            e = pixel_terms(D, obs_normals[v, u], h, mode, inv_tau_d, inv_tau_n)
-            b = background[v, u]
-            s1 += wp.float64(e[0]) - wp.float64(b[0])
-            s2 += wp.float64(e[1]) - wp.float64(b[1])
-        i += threads
-    if s1 != wp.float64(0.0):
-        wp.atomic_add(acc, p, 0, s1)
-    if s2 != wp.float64(0.0):
-        wp.atomic_add(acc, p, 1, s2)
-
-
-# --- culled, self-clearing raster ("raster2"): front faces only, only covered pixels scored -----
 
 
 @wp.kernel
@@ -578,7 +423,7 @@ def raster_front_faces(
     stride: int,
     zbuf: wp.array2d(dtype=wp.uint64),
 ):
-    """Thread (p, f): triangle f of particle p into the z-buffer, as `raster_triangles` does, but
+    """Thread (p, f): triangle f of particle p into the z-buffer (64-bit atomic min of depth | face),
 
     - dropped when it faces away from the camera and its object is closed (`cull[k]` = +1 for
       outward faces, -1 for inward ones, 0 = never cull): the nearest surface of a closed object

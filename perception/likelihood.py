@@ -17,17 +17,15 @@ written: everything outside renders the static support alone, whose terms are su
 observation. Strategy "naive" casts every pixel against every object (the reference it is
 benchmarked against). On CUDA the iteration is captured in a CUDA graph per particle count.
 
-Strategy "raster" projects every triangle of every particle (one thread each) into a z-buffer of
-the particle's ROI pixels (64-bit atomic min of depth | face), then scores those pixels like "roi"
-(the nearest face's depth recomputed by ray-plane intersection). It writes the ROI part of a
-(P, H*W) uint64 buffer allocated once; triangles reaching behind 1 mm of the camera are dropped.
-
-Strategy "raster2" is "raster" made cheaper: a closed, consistently wound model (trimesh:
-watertight, winding consistent) rasterizes its front faces only; triangles write only pixels inside
-their object's box that hold an observed depth, and the scoring pass resets each covered pixel it
-reads, so the z-buffer is never cleared as a whole; an uncovered pixel scores 0 (the static scene,
-already in the background total) at the cost of one read; the nearest face's depth comes from a
-precomputed (normal, offset) plane per face.
+Strategy "raster" (fastest on a GPU, ~9x roi at 640x480 on an H100) projects every triangle of
+every particle (one thread each) into a (P, H*W) uint64 z-buffer allocated once (64-bit atomic min
+of depth | face), then scores the covered pixels like "roi". A closed, consistently wound model
+(trimesh: watertight, winding consistent) rasterizes its front faces only; triangles write only
+pixels inside their object's box that hold an observed depth, and the scoring pass resets each
+covered pixel it reads, so the z-buffer is never cleared as a whole; an uncovered pixel scores 0
+(the static scene, already in the background total) at the cost of one read; the nearest face's
+exact depth comes from a precomputed (normal, offset) plane per face. Triangles reaching behind
+1 mm of the camera are dropped.
 
 `pixel_stride` s > 1 scores only the pixels whose u and v are multiples of s (a coarse grid of the
 full-resolution observation, s^2 times fewer rays; the sums then run over that grid only, about
@@ -51,7 +49,7 @@ from perception.observation import clean_depth
 from perception.renderer import SceneRenderer
 
 MODES = ("seed", "robust")
-STRATEGIES = ("roi", "raster", "raster2", "naive")
+STRATEGIES = ("roi", "raster", "naive")
 
 
 @dataclass(frozen=True)
@@ -121,7 +119,7 @@ class SceneLikelihood:
     the observation comes from; max_particles: the most particles one evaluate() takes; device:
     "cpu" or "cuda[:N]" (UnknownChoiceError otherwise); T_camera_support (4, 4): the support plane,
     z = 0 of that frame, static known geometry, infinite unless support_half_extents (x, y) [m] make
-    it a finite table top (see `perception.renderer`); strategy: "roi", "raster", "raster2" or "naive";
+    it a finite table top (see `perception.renderer`); strategy: "roi", "raster" or "naive";
     threads_per_particle: ROI walkers per particle (default 512 on CUDA, 1 on the CPU); use_graph:
     capture each iteration in a CUDA graph (CUDA only); pixel_stride: score every s-th pixel.
     """
@@ -170,7 +168,7 @@ class SceneLikelihood:
         self._acc_host = wp.zeros((self.max_particles, 2), dtype=wp.float64, device="cpu", pinned=True) if dev.is_cuda else self._acc
         self._acc_host_np = self._acc_host.numpy()
         self._graphs: dict[int, object] = {}
-        if strategy in ("raster", "raster2"):
+        if strategy == "raster":
             self._build_raster(models, dev)
         self._has_observation = False
         self._mode = kernels.MODE_SEED if params.mode == "seed" else kernels.MODE_ROBUST
@@ -189,15 +187,14 @@ class SceneLikelihood:
         self._tri_slot = wp.array(np.concatenate(slot), dtype=int, device=dev)
         k = self.intrinsics
         self._zbuf = wp.zeros((self.max_particles, k.height * k.width), dtype=wp.uint64, device=dev)
-        if self.strategy == "raster2":
-            self._cull = wp.array(np.array([cull_side(models.mesh(n)) for n in self.object_names], dtype=np.int32),
-                                  dtype=int, device=dev)
-            self._face_planes = wp.array(
-                np.concatenate([face_planes(models.vertices(n), models.faces(n)) for n in self.object_names]),
-                dtype=wp.vec4, device=dev)
-            # raster2 keeps the buffer empty between iterations itself: start it empty
-            wp.launch(kernels.fill_uint64, dim=self._zbuf.shape, inputs=[wp.uint64(2**64 - 1)],
-                      outputs=[self._zbuf], device=dev)
+        self._cull = wp.array(np.array([cull_side(models.mesh(n)) for n in self.object_names], dtype=np.int32),
+                              dtype=int, device=dev)
+        self._face_planes = wp.array(
+            np.concatenate([face_planes(models.vertices(n), models.faces(n)) for n in self.object_names]),
+            dtype=wp.vec4, device=dev)
+        # the scoring pass keeps the buffer empty between iterations itself: start it empty
+        wp.launch(kernels.fill_uint64, dim=self._zbuf.shape, inputs=[wp.uint64(2**64 - 1)],
+                  outputs=[self._zbuf], device=dev)
 
     @property
     def _score_consts(self) -> list:
@@ -250,26 +247,6 @@ class SceneLikelihood:
                 device=self.device,
             )
         elif self.strategy == "raster":
-            W, H, st = int(k.width), int(k.height), self.pixel_stride
-            wp.launch(kernels.clear_zbuffer, dim=(P, self.threads), inputs=[r.roi, W, st, self.threads],
-                      outputs=[self._zbuf], device=self.device)
-            wp.launch(
-                kernels.raster_triangles,
-                dim=(P, self._tris.shape[0]),
-                inputs=[r.T_camera_objects, self._points, self._tris, self._tri_slot, *r.camera_args, W, H, st],
-                outputs=[self._zbuf],
-                device=self.device,
-            )
-            wp.launch(
-                kernels.score_raster,
-                dim=(P, self.threads),
-                inputs=[r.T_camera_objects, self._points, self._tris, self._tri_slot, r.roi, r.plane, r.extent,
-                        r.has_plane, *r.camera_args, W, self._obs_depth, self._obs_normals, self._background,
-                        *self._score_consts, self.threads, self._zbuf],
-                outputs=[self._acc],
-                device=self.device,
-            )
-        elif self.strategy == "raster2":
             W, st = int(k.width), self.pixel_stride
             wp.launch(
                 kernels.raster_front_faces,

@@ -62,7 +62,7 @@ def particles_around(rng, T_true, P):
     return T
 
 
-@pytest.mark.parametrize("strategy", ["roi", "raster", "raster2"])
+@pytest.mark.parametrize("strategy", ["roi", "raster"])
 @pytest.mark.parametrize("mode", ["robust", "seed"])
 @pytest.mark.parametrize("with_support", [True, False])
 def test_likelihood_matches_numpy_reference(library, meshes, mode, with_support, strategy) -> None:
@@ -106,8 +106,7 @@ def test_roi_equals_naive_and_tolerates_fewer_particles(library, meshes) -> None
     roi = SceneLikelihood(library, names, INTRINSICS, 12, **kw)
     naive = SceneLikelihood(library, names, INTRINSICS, 12, strategy="naive", **kw)
     raster = SceneLikelihood(library, names, INTRINSICS, 12, strategy="raster", **kw)
-    raster2 = SceneLikelihood(library, names, INTRINSICS, 12, strategy="raster2", **kw)
-    for lik in (roi, naive, raster, raster2):
+    for lik in (roi, naive, raster):
         lik.set_observation(obs_d, obs_n)
     T = particles_around(rng, T_true, 12)
     T[3, 1, 2, 3] = 0.02  # an object through the near plane
@@ -118,13 +117,8 @@ def test_roi_equals_naive_and_tolerates_fewer_particles(library, meshes) -> None
     front = np.arange(12) != 3  # the rasterizer drops triangles behind the near plane
     np.testing.assert_allclose(c.d1[front], a.d1[front], rtol=1e-4)
     np.testing.assert_allclose(c.d2[front], a.d2[front], rtol=1e-4)
-    c2 = raster2.evaluate(T)
-    np.testing.assert_allclose(c2.d1[front], a.d1[front], rtol=1e-4)
-    np.testing.assert_allclose(c2.d2[front], a.d2[front], rtol=1e-4)
-    raster2.evaluate(T[::-1])
-    np.testing.assert_allclose(raster2.evaluate(T[:5]).log_weight, c2.log_weight[:5], rtol=1e-9)
     raster.evaluate(T[::-1])
-    again = raster.evaluate(T[:5])  # the z-buffer is cleared between iterations
+    again = raster.evaluate(T[:5])  # the z-buffer is left empty between iterations
     np.testing.assert_allclose(again.log_weight, c.log_weight[:5], rtol=1e-9)
     few = roi.evaluate(T[:5])  # fewer particles than allocated, after more
     np.testing.assert_allclose(few.log_weight, a.log_weight[:5], rtol=1e-6)
@@ -149,7 +143,7 @@ def test_bad_inputs(library) -> None:
         LikelihoodParams(lambda_1=0.5, lambda_2=0.6)
     with pytest.raises(UnknownChoiceError, match="valid: robust, seed"):
         LikelihoodParams(mode="pure")
-    with pytest.raises(UnknownChoiceError, match="valid: naive, raster, raster2, roi"):
+    with pytest.raises(UnknownChoiceError, match="valid: naive, raster, roi"):
         SceneLikelihood(library, names, INTRINSICS, 2, strategy="fast")
     lik = SceneLikelihood(library, names, INTRINSICS, 2)
     with pytest.raises(ObservationError, match="set_observation"):
@@ -170,7 +164,7 @@ def test_default_params_are_the_documented_ones() -> None:
     assert p.mode == "robust" and p.lambda_1 + p.lambda_2 == 1.0 and p.tau_normal == pytest.approx(math.pi / 4)
 
 
-@pytest.mark.parametrize("strategy", ["roi", "raster", "raster2"])
+@pytest.mark.parametrize("strategy", ["roi", "raster"])
 @pytest.mark.parametrize("stride", [2, 3])
 def test_pixel_stride_scores_the_grid_only(library, meshes, stride, strategy) -> None:
     rng = np.random.default_rng(20 + stride)
@@ -197,7 +191,7 @@ def test_pixel_stride_scores_the_grid_only(library, meshes, stride, strategy) ->
     np.testing.assert_allclose(b.d2, e2, rtol=2e-5)
 
 
-def test_raster2_culls_closed_models_only_and_leaves_its_buffer_empty(meshes) -> None:
+def test_raster_culls_closed_models_only_and_leaves_its_buffer_empty(meshes) -> None:
     """Back faces are culled for closed models (all three test models are) and not for an open one,
     which still scores like roi; after each iteration the self-clearing z-buffer is empty again, also
     after the observation changes between iterations."""
@@ -226,7 +220,7 @@ def test_raster2_culls_closed_models_only_and_leaves_its_buffer_empty(meshes) ->
     obs_d, obs_n = observation_of(rng, [bowl, inverted, meshes["mug"]], T_true, Ts)
     kw = dict(T_camera_support=Ts, params=LikelihoodParams(mode="robust"))
     roi = SceneLikelihood(lib, names, INTRINSICS, 8, **kw)
-    fast = SceneLikelihood(lib, names, INTRINSICS, 8, strategy="raster2", **kw)
+    fast = SceneLikelihood(lib, names, INTRINSICS, 8, strategy="raster", **kw)
     assert fast._cull.numpy().tolist() == [0, -1, 1]
     for lik in (roi, fast):
         lik.set_observation(obs_d, obs_n)

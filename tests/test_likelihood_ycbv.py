@@ -72,7 +72,7 @@ def margins(scene, cases, strategy="roi"):
     return {label: float(lw[0] - lw[i + 1]) for i, (label, _) in enumerate(cases)}
 
 
-@pytest.mark.parametrize("strategy", ["roi", "raster", "raster2"])
+@pytest.mark.parametrize("strategy", ["roi", "raster"])
 def test_truth_beats_1cm_and_5deg_perturbations(scene, strategy) -> None:
     names, _, _, _, _, T0 = scene
     cases = []
