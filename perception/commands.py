@@ -9,10 +9,11 @@ and prints (and writes as CSV) ADD and ADD-S per object. Heavy modules load insi
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import tempfile
 from pathlib import Path
+
+from perception.frames import atomic_write
 
 EXAMPLE_YCB_MODELS = "../shared/data/ycbv/models"
 
@@ -74,19 +75,6 @@ def _run(est, frame, names, seed: int, quiet: bool, label: str = ""):
         bar.close()
 
 
-def _atomic(path: Path, write) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def render_estimate(frame, estimate, meshes: dict, scale: float = 0.5):
     """(observed, rendered) depth (h, w) [m] at `scale` of the frame: the estimate's objects on the
     support plane, by the Warp renderer on the CPU."""
@@ -130,7 +118,7 @@ def _write_png(path: Path, observed, rendered) -> None:
     for a in ax:
         a.axis("off")
     fig.tight_layout()
-    _atomic(path, lambda p: fig.savefig(p, format="png", dpi=80))
+    atomic_write(path, lambda p: fig.savefig(p, format="png", dpi=80))
     plt.close(fig)
 
 
@@ -143,7 +131,7 @@ def cmd_perceive(args) -> int:
     frame = load_frame(args.frame)
     est = _estimator(args)
     estimate = _run(est, frame, args.objects, args.seed, args.quiet)
-    _atomic(args.out, lambda p: p.write_text(json.dumps(estimate_to_dict(estimate), indent=2)))
+    atomic_write(args.out, lambda p: p.write_text(json.dumps(estimate_to_dict(estimate), indent=2)))
     png = args.out.with_suffix(".png")
     try:
         observed, rendered = render_estimate(frame, estimate, load_meshes(frame, args.objects))
@@ -221,7 +209,7 @@ def write_csv(path: Path, rows: list[dict]) -> None:
             wr.writeheader()
             wr.writerows(rows)
 
-    _atomic(path, w)
+    atomic_write(path, w)
 
 
 def cmd_eval_pose(args) -> int:

@@ -301,7 +301,10 @@ def read_frame(folder: str | os.PathLike) -> Frame:
     return Frame(depth, intrinsics, T_world_camera, gt, models, {}, source=str(folder))
 
 
-def _atomic_write(path: Path, write) -> None:
+def atomic_write(path: str | os.PathLike, write) -> None:
+    """Call `write(tmp)` on a temporary file beside `path`, then rename it over `path`: a failed
+    write leaves whatever was at `path` untouched."""
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix or ".tmp")
     os.close(fd)
@@ -328,14 +331,14 @@ def write_frame(frame: Frame, folder: str | os.PathLike, *, depth_scale: float |
     }
     if depth_scale is None:
         meta["depth"] = "depth.npy"
-        _atomic_write(folder / "depth.npy", lambda p: np.save(p.open("wb"), frame.depth.astype(np.float32)))
+        atomic_write(folder / "depth.npy", lambda p: np.save(p.open("wb"), frame.depth.astype(np.float32)))
     else:
         meta["depth"] = "depth.png"
         meta["depth_scale"] = float(depth_scale)
         units = np.round(frame.depth / depth_scale)
         if units.max() > 65535:
             raise ObservationError(f"depth up to {frame.depth.max():.2f} m overflows 16 bits at scale {depth_scale}")
-        _atomic_write(folder / "depth.png", lambda p: write_png16(p, units.astype(np.uint16)))
+        atomic_write(folder / "depth.png", lambda p: write_png16(p, units.astype(np.uint16)))
     if frame.T_world_camera is not None:
         meta["T_world_camera"] = frame.T_world_camera.to_list()
     objects = []
@@ -348,7 +351,7 @@ def write_frame(frame: Frame, folder: str | os.PathLike, *, depth_scale: float |
             entry["T_camera_object"] = frame.ground_truth[name].to_list()
         objects.append(entry)
     meta["objects"] = objects
-    _atomic_write(folder / "frame.json", lambda p: p.write_text(json.dumps(meta, indent=2)))
+    atomic_write(folder / "frame.json", lambda p: p.write_text(json.dumps(meta, indent=2)))
     return folder
 
 
