@@ -66,7 +66,9 @@ class FilterParams:
     refine_top: how many of the best distinct hypotheses ICP refines (0: none);
     search_fraction: the share of the iterations spent on the per-object search;
     oversample: proposals drawn per particle when an object's search starts;
-    swaps: test exchanging each pair of objects' places once the joint stage has started.
+    swaps: test exchanging each pair of objects' places once the joint stage has started;
+    exchange: test re-seeding each object at each cluster of points the estimate leaves unexplained
+    (the assignment exchange, with the pair swaps).
     """
 
     particles: int = 625
@@ -92,6 +94,7 @@ class FilterParams:
     search_fraction: float = 0.5
     oversample: int = 4
     swaps: bool = True
+    exchange: bool = True
     icp_iterations: int = 30
     icp_max_distance: float = 0.02
 
@@ -348,8 +351,8 @@ class RenderScorer:
         step = int(round(1 / f))
         self.intrinsics = scaled_intrinsics(frame.intrinsics, step, depth.shape[0], depth.shape[1])
         self.depth = depth
-        # raster2 is ~4.7x faster than roi on an H100 at 160x120; roi wins on the CPU's small images
-        strategy = "raster2" if str(device).startswith("cuda") else "roi"
+        # raster is ~4.7x faster than roi on an H100 at 160x120; roi wins on the CPU's small images
+        strategy = "raster" if str(device).startswith("cuda") else "roi"
         self.likelihood = SceneLikelihood(models, list(names), self.intrinsics, max_particles, device=device,
                                           T_camera_support=plane.T_camera_support.matrix, strategy=strategy)
         self.likelihood.set_observation(depth, self._normals(depth))
@@ -742,6 +745,9 @@ class ParticleFilter:
             if p.swaps and K > 1 and c in (0, chunks - 1):
                 self._try_swaps(best)
                 T[np.argmin(lw)], lw[np.argmin(lw)] = best[0], best[1]
+            if p.exchange and c in (0, chunks - 1):
+                self._try_exchange(best)
+                T[np.argmin(lw)], lw[np.argmin(lw)] = best[0], best[1]
         best_T, best_lw = best
         weights = normalized_weights(self._lambda(lw, p.ess_end) * lw)
         if p.refine_top > 0:
@@ -807,6 +813,92 @@ class ParticleFilter:
                 sc = float(self._constrained(T[None], self.scorer(T[None]))[0])
                 if sc > best[1]:
                     best[0], best[1] = T, sc
+
+    def unexplained_clusters(self, T: np.ndarray, min_cells: int = 20, max_clusters: int = 3) -> list:
+        """The largest (up to `max_clusters`) connected clusters of at least `min_cells` foreground
+        cells (each (n, 3) [m], camera frame) farther than 1.5 cm from every object's surface in
+        scene T (K, 4, 4): the regions the estimate leaves unexplained."""
+        surf = np.concatenate([q.points @ T[k, :3, :3].T + T[k, :3, 3] for k, q in enumerate(self.priors)])
+        d, _ = cKDTree(surf).query(self.fg_cells, k=1)
+        cells = self.fg_cells[d > 0.015]
+        if len(cells) < min_cells:
+            return []
+        labels = _components(cells, self.params.cluster_radius)
+        counts = np.bincount(labels)
+        order = [c for c in np.argsort(-counts) if counts[c] >= min_cells]
+        return [cells[labels == c] for c in order[:max_clusters]]
+
+    def _owned_cells(self, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per foreground cell: the distance [m] to the nearest object surface of scene T (K, 4, 4)
+        and that object's index."""
+        surf = [q.points @ T[k, :3, :3].T + T[k, :3, 3] for k, q in enumerate(self.priors)]
+        owner = np.concatenate([np.full(len(x), k) for k, x in enumerate(surf)])
+        d, j = cKDTree(np.concatenate(surf)).query(self.fg_cells, k=1)
+        return d, owner[j]
+
+    def _seed_over(self, k: int, cells: np.ndarray, T: np.ndarray, park: Sequence[int] = ()) -> np.ndarray:
+        """Re-seed object k of scene T (K, 4, 4) over the observed `cells` (n, 3) [m] (particles
+        proposals, oversampled while `park` objects are out of view), pushed back along the ray,
+        resting or free; ICP the 3 best (object k only, unless some are parked) and return the best
+        scene (K, 4, 4)."""
+        M, rng, prior = self.params.particles * (self.params.oversample if park else 1), self.rng, self.priors[k]
+        q = cells[rng.integers(len(cells), size=M)]
+        q[: M // 5] = cells.mean(axis=0)
+        ray = q / np.linalg.norm(q, axis=1, keepdims=True)
+        pos = q + ray * (rng.uniform(0.2, 0.8, size=M) * prior.radius)[:, None] + rng.normal(size=(M, 3)) * 0.005
+        cand = np.repeat(T[None], M, axis=0)
+        cand[:, k] = self._orient(k, pos, seed_height=self.plane.height(q))
+        for j in park:
+            cand[:, j, 0, 3] += 50.0
+            self._active[j] = False
+        sc = self._constrained(cand, self.scorer(cand))
+        if park:  # no ICP yet: the parked partner's points would pull object k back onto them
+            out = cand[int(np.argmax(sc))].copy()
+        else:
+            refined = np.stack([self.icp(cand[i], movable=[k], iterations=10) for i in np.argsort(-sc)[:3]])
+            sr = self._constrained(refined, self.scorer(refined))
+            out = refined[int(np.argmax(sr))]
+        for j in park:
+            self._active[j] = True
+        out[list(park), 0, 3] -= 50.0
+        return out
+
+    def _try_exchange(self, best: list) -> None:
+        """The assignment exchange, on the observed points rather than the poses: for each pair of
+        objects, re-seed each over the points the other explains (the first with its partner out of
+        view, then the partner given it); and each object over each cluster of points no object
+        explains. ICP, and keep a move if the whole scene scores better. Undoes wrong
+        object-to-region assignments of the per-object search that small diffusion cannot."""
+        K = len(self.priors)
+        moves = []
+        d, own = self._owned_cells(best[0])
+        region = []  # per object: the connected cluster holding most of the points it explains
+        for k in range(K):
+            mine = (own == k) & (d < 0.01)
+            region.append(self.fg_cells[self.fg_labels == np.bincount(self.fg_labels[mine]).argmax()]
+                          if mine.sum() >= 10 else None)
+        for a in range(K):
+            for b in range(a + 1, K):
+                ca, cb = region[a], region[b]
+                if ca is not None and cb is not None:
+                    moves.append([(a, cb, [b]), (b, ca, [])])
+        for move in moves:
+            self._try_move(best, move)
+        for k in range(K):  # the clusters left unexplained once the pairs are settled
+            for cells in self.unexplained_clusters(best[0]):
+                self._try_move(best, [(k, cells, [])])
+
+    def _try_move(self, best: list, move: Sequence) -> None:
+        """Apply the re-seedings (object, cells, parked objects) of `move` to best = [T, score] in
+        turn, then ICP all objects; keep the scene (with or without the ICP) if it scores better."""
+        T = best[0].copy()
+        for k, cells, park in move:
+            T = self._seed_over(k, cells, T, park)
+        T = np.stack([T, self.icp(T)])
+        sc = self._constrained(T, self.scorer(T))
+        j = int(np.argmax(sc))
+        if sc[j] > best[1]:
+            best[0], best[1] = T[j], float(sc[j])
 
     def _distinct(self, T: np.ndarray, lw: np.ndarray, best_T: np.ndarray) -> list:
         """The best scene and up to refine_top - 1 others, each 1 cm from the chosen ones."""

@@ -139,3 +139,25 @@ def test_converges_on_a_small_synthetic_scene_with_the_warp_likelihood(scene):
         assert out.get(n).T_world_object.isclose(f.T_world_camera @ out.get(n).T_camera_object)
     assert out.score == max(out.trace) and out.estimator == "particle-filter"
     assert all(o.spread_translation >= 0 for o in out.objects)
+
+
+def test_assignment_exchange_moves_a_misplaced_object_back_to_its_points(scene):
+    """Object 0 put 15 cm away from where its points are: the points it should explain form an
+    unexplained cluster (none at the ground truth), and the exchange re-seeds it there."""
+    f, names, meshes = scene
+    gt = np.stack([f.ground_truth[n].matrix for n in names])
+    score = _pose_cost(gt)
+    pf = ParticleFilter(meshes, names, f, np.random.default_rng(0), FilterParams(particles=200, iterations=1),
+                        scorer=score)
+    assert pf.unexplained_clusters(gt) == []
+    wrong = gt.copy()
+    wrong[0, :3, 3] += 0.15 * np.cross(pf.plane.normal, [1.0, 0.0, 0.0]) / np.linalg.norm(np.cross(pf.plane.normal, [1.0, 0.0, 0.0]))
+    clusters = pf.unexplained_clusters(wrong)
+    assert clusters and np.linalg.norm(clusters[0].mean(axis=0) - gt[0, :3, 3]) < meshes[names[0]].scale
+    best = [wrong, float(score(wrong[None])[0])]
+    pf._try_exchange(best)
+    assert best[1] > float(score(wrong[None])[0])
+    assert np.linalg.norm(best[0][0, :3, 3] - gt[0, :3, 3]) < 0.015
+    # the well-placed object stays (the joint ICP may nudge it)
+    assert np.linalg.norm(best[0][1, :3, 3] - gt[1, :3, 3]) < 0.005
+    assert rotation_angle(best[0][1, :3, :3], gt[1, :3, :3]) < np.radians(3)
