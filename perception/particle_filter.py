@@ -13,6 +13,10 @@ while their diffusion anneals. Beyond the seed:
   view, proposals drawn preferably from the points the placed objects leave unexplained; then the
   joint filter, which diffuses one object of every particle per iteration (so the change of the
   whole-scene score is that object's doing) and tests exchanging each pair of objects' places;
+- an assignment exchange after the joint stage's first and last chunks: each pair of objects
+  re-seeded over the point cluster the other explains, each object over each cluster no object
+  explains, kept where the whole-scene score improves (the per-object search's wrong
+  object-to-region assignments, which small diffusion cannot undo);
 - adaptive annealing of lambda_r: each iteration's scale is the one that leaves a scheduled
   effective sample size (from half the particles down to a tenth), so the filter is independent of
   the likelihood's absolute scale (resolution, pixel counts);
