@@ -307,6 +307,16 @@ def background_terms(
     terms[v, u] = pixel_terms(D, obs_normals[v, u], h, mode, inv_tau_d, inv_tau_n)
 
 
+@wp.func
+def roi_grid(r: wp.vec4i, stride: int):
+    """The scoring-grid pixels inside ROI box r = (u0, v0, u1, v1) (u1, v1 exclusive), every
+    `stride`-th column and row: (first grid column, first grid row, grid width, grid pixel count)."""
+    g0 = (r[0] + stride - 1) / stride
+    h0 = (r[1] + stride - 1) / stride
+    w = (r[2] + stride - 1) / stride - g0
+    return wp.vec4i(g0, h0, w, w * ((r[3] + stride - 1) / stride - h0))
+
+
 @wp.kernel
 def score_roi(
     mesh_ids: wp.array(dtype=wp.uint64),
@@ -338,11 +348,11 @@ def score_roi(
     (terms - background terms): outside the box the particle renders the static scene only, so
     the full sum is the background total (host side) plus this correction."""
     p, j = wp.tid()
-    r = roi[p]
-    g0 = (r[0] + stride - 1) / stride  # the scoring-grid columns and rows inside the box
-    h0 = (r[1] + stride - 1) / stride
-    w = (r[2] + stride - 1) / stride - g0
-    n = w * ((r[3] + stride - 1) / stride - h0)
+    grid = roi_grid(roi[p], stride)
+    g0 = grid[0]
+    h0 = grid[1]
+    w = grid[2]
+    n = grid[3]
     s1 = wp.float64(0.0)  # float64: the sum is a small correction to a large background total
     s2 = wp.float64(0.0)
     i = int(j)
@@ -516,11 +526,11 @@ def score_zbuffer(
     depth by ray-plane intersection with `face_planes[f]` = (unit normal, offset) in the model
     frame (n . x = w), compared with the support's."""
     p, j = wp.tid()
-    r = roi[p]
-    g0 = (r[0] + stride - 1) / stride
-    h0 = (r[1] + stride - 1) / stride
-    w = (r[2] + stride - 1) / stride - g0
-    n = w * ((r[3] + stride - 1) / stride - h0)
+    grid = roi_grid(roi[p], stride)
+    g0 = grid[0]
+    h0 = grid[1]
+    w = grid[2]
+    n = grid[3]
     s1 = wp.float64(0.0)
     s2 = wp.float64(0.0)
     i = int(j)
