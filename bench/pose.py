@@ -81,7 +81,9 @@ def _profile(frame, names, meshes, device, particles, iterations, resolution, se
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--device", default="cpu")
-    ap.add_argument("--frame", type=Path, default=YCBV, help="a frame folder with ground truth")
+    ap.add_argument("--frame", type=Path, action="append", default=None,
+                    help="a frame folder with ground truth (repeatable; default: YCB-Video 000001); the first "
+                         "gets --seeds runs, the others one")
     ap.add_argument("--config", action="append", default=None, metavar="PxN",
                     help="particles x iterations, e.g. 625x400 (repeatable; default: a sweep per device)")
     ap.add_argument("--resolution", type=float, default=None, help="likelihood image scale (default: auto, ~140 px focal)")
@@ -92,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from perception.frames import load_meshes, read_frame
 
-    frames = [(str(args.frame), read_frame(args.frame))]
+    frames = [(str(f), read_frame(f)) for f in (args.frame or [YCBV])]
     if args.synthetic:
         import tempfile
 
@@ -135,9 +137,13 @@ def main(argv: list[str] | None = None) -> int:
             "scenes_all_below_1cm": f"{sum(r['all_below_1cm'] for r in rs)}/{len(rs)}",
             "objects_below_1cm": f"{sum(e < 10 for e in per_obj)}/{len(per_obj)}",
         }
+        others = [e for r in rs if r["frame"] != label0 for e in r["add_s_mm"].values()]
+        if others:
+            summary[f"{P}x{N}"]["other_frames_objects_below_1cm"] = f"{sum(e < 10 for e in others)}/{len(others)}"
         print(f"{P}x{N}: median {summary[f'{P}x{N}']['median_seconds']:.2f} s per scene, "
               f"scenes all < 1 cm {summary[f'{P}x{N}']['scenes_all_below_1cm']}, "
-              f"objects < 1 cm {summary[f'{P}x{N}']['objects_below_1cm']}")
+              f"objects < 1 cm {summary[f'{P}x{N}']['objects_below_1cm']}"
+              + (f" (frames after the first: {summary[f'{P}x{N}']['other_frames_objects_below_1cm']})" if others else ""))
     out_dir = os.environ.get("OUT")
     if out_dir:
         Path(out_dir).mkdir(parents=True, exist_ok=True)
