@@ -1,0 +1,312 @@
+"""Batched multi-object point-to-plane ICP: B whole-scene hypotheses of K objects in one call.
+
+Each observed point (camera frame) pulls on the nearest camera-facing surface sample of any object
+of its scene within a shrinking distance (`max_distance` down to a quarter of it, geometrically
+over the iterations); each movable object with at least 12 correspondences then takes one
+linearised point-to-plane step about its own centre. This is `ParticleFilter.icp`'s scheme, with
+the scenes of a batch processed together:
+
+- on "cuda:N" (backend "warp"), four kernel launches per iteration for the whole batch
+  (`perception.kernels.icp_transform`, `icp_nearest` (brute force over all samples),
+  `icp_normal_equations`, `icp_solve_update` (a float64 Cholesky solve and the pose update on
+  the device)), so the loop never waits for the host; on CUDA the whole loop is captured in a CUDA
+  graph per (batch size, iterations, max_distance) and costs one launch;
+- on "cpu" (backend "kdtree"), SciPy KD-trees per scene (the brute force is slow on a CPU) and
+  NumPy for everything else, batched over scenes and objects.
+
+Deviation from `ParticleFilter.icp`: the observed points are subsampled once, at construction,
+by a stride to at most `max_points` (default 4000), instead of per call to ~3000 of the points
+kept near that call's objects. `icp_reference` (a slow per-scene loop, brute-force NumPy) is the
+definition both backends are tested against.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from domain.errors import UnknownChoiceError, choices_message
+
+BACKENDS = ("warp", "kdtree")
+MIN_ROWS = 12  # correspondences an object needs to move in an iteration
+MIN_KEPT = 10  # observed points a scene needs near its objects to be refined at all
+
+
+def _exp_so3(w: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) of rotation vectors (..., 3) [rad] (Rodrigues)."""
+    w = np.asarray(w, dtype=np.float64)
+    th = np.linalg.norm(w, axis=-1)
+    small = th < 1e-9
+    u = w / np.where(small, 1.0, th)[..., None]
+    Kx = np.zeros(w.shape[:-1] + (3, 3))
+    Kx[..., 0, 1], Kx[..., 0, 2], Kx[..., 1, 2] = -u[..., 2], u[..., 1], -u[..., 0]
+    Kx[..., 1, 0], Kx[..., 2, 0], Kx[..., 2, 1] = u[..., 2], -u[..., 1], u[..., 0]
+    s, c = np.sin(th)[..., None, None], (1.0 - np.cos(th))[..., None, None]
+    R = np.eye(3) + s * Kx + c * (Kx @ Kx)
+    R[small] = np.eye(3)
+    return R
+
+
+def subsample_stride(n: int, max_points: int) -> int:
+    """The stride that leaves at most `max_points` of `n` points."""
+    return max(1, -(-int(n) // int(max_points)))
+
+
+def _schedule(iterations: int, max_distance: float) -> np.ndarray:
+    """Correspondence distance [m] per iteration: max_distance down to max_distance / 4."""
+    n = int(iterations)
+    return max_distance * 0.25 ** (np.arange(n) / max(n - 1, 1))
+
+
+def _movable_mask(K: int, movable: Sequence[int] | None) -> np.ndarray:
+    mask = np.zeros(K, dtype=bool)
+    idx = np.arange(K) if movable is None else np.asarray(list(movable), dtype=np.int64)
+    if idx.size and (idx.min() < 0 or idx.max() >= K):
+        raise ValueError(f"movable objects must be in 0..{K - 1}, got {list(movable)}")
+    mask[idx] = True
+    return mask
+
+
+def icp_reference(points: Sequence[np.ndarray], normals: Sequence[np.ndarray], radii: Sequence[float],
+                  observed: np.ndarray, T: np.ndarray, iterations: int = 30, max_distance: float = 0.02,
+                  movable: Sequence[int] | None = None, max_points: int = 4000) -> np.ndarray:
+    """The definition, one scene at a time, in float64 with brute-force nearest points (slow; for tests).
+
+    points, normals: per object k, its surface samples and unit normals (n_k, 3), model frame [m];
+    radii: per object, its bounding radius [m] (max vertex norm); observed (N, 3): camera-frame
+    points [m], strided to at most `max_points`; T (B, K, 4, 4) or (K, 4, 4): T_camera_object.
+    Returns the refined poses, T's shape, float64.
+    """
+    T = np.array(T, dtype=np.float64)
+    single = T.ndim == 3
+    T = T[None] if single else T
+    K = len(points)
+    mov = _movable_mask(K, movable)
+    obs_all = np.asarray(observed, dtype=np.float64).reshape(-1, 3)
+    obs_all = obs_all[:: subsample_stride(len(obs_all), max_points)]
+    radii = np.asarray(radii, dtype=np.float64)
+    for T_s in T:
+        near = np.min(np.linalg.norm(obs_all[:, None] - T_s[None, :, :3, 3], axis=2) - radii, axis=1)
+        obs = obs_all[near < max_distance]
+        if len(obs) < MIN_KEPT:
+            continue
+        for dmax in _schedule(iterations, max_distance):
+            X, Nn, O = [], [], []
+            for k in range(K):
+                x = points[k] @ T_s[k, :3, :3].T + T_s[k, :3, 3]
+                n = normals[k] @ T_s[k, :3, :3].T
+                vis = np.einsum("ij,ij->i", n, x) < 0
+                X.append(x[vis]), Nn.append(n[vis]), O.append(np.full(int(vis.sum()), k))
+            X, Nn, O = np.concatenate(X), np.concatenate(Nn), np.concatenate(O)
+            if len(X) == 0:
+                break
+            d2 = ((obs[:, None, :] - X[None, :, :]) ** 2).sum(axis=2)
+            j = np.argmin(d2, axis=1)
+            ok = d2[np.arange(len(obs)), j] < dmax * dmax
+            for k in np.flatnonzero(mov):
+                sel = ok & (O[j] == k)
+                if sel.sum() < MIN_ROWS:
+                    continue
+                src, nn, dst = X[j[sel]], Nn[j[sel]], obs[sel]
+                c = T_s[k, :3, 3].copy()
+                A = np.concatenate([np.cross(src - c, nn), nn], axis=1)
+                b = -np.einsum("ij,ij->i", src - dst, nn)
+                x = np.linalg.solve(A.T @ A + 1e-6 * len(A) * np.eye(6), A.T @ b)
+                T_s[k, :3, :3] = _exp_so3(x[:3]) @ T_s[k, :3, :3]
+                T_s[k, :3, 3] = c + x[3:]
+    return T[0] if single else T
+
+
+class SceneICP:
+    """Multi-object point-to-plane ICP of B scenes at once against one set of observed points.
+
+    points, normals: per object k (K objects), its surface samples and unit normals (n_k, 3),
+    model frame [m] (~1500 each); radii: per object, its bounding radius [m] (max vertex norm);
+    observed (N, 3): the camera-frame points above the support [m], strided once to at most
+    `max_points`; device: "cpu" or "cuda[:N]"; backend: "warp" (kernels, the default on CUDA) or
+    "kdtree" (SciPy, the default on the CPU); lanes: threads per (scene, object) summing the normal
+    equations (default 128 on CUDA, 1 on the CPU); use_graph: capture the loop in a CUDA graph
+    (CUDA only). Device buffers are allocated here and grown to the largest batch seen.
+    """
+
+    def __init__(self, points: Sequence[np.ndarray], normals: Sequence[np.ndarray], radii: Sequence[float],
+                 observed: np.ndarray, device: str = "cpu", *, backend: str | None = None,
+                 max_points: int = 4000, lanes: int | None = None, use_graph: bool = True) -> None:
+        if not (len(points) == len(normals) == len(radii)) or len(points) == 0:
+            raise ValueError("points, normals and radii need one entry per object (at least one)")
+        self.K = len(points)
+        self.points = [np.asarray(p, dtype=np.float64).reshape(-1, 3) for p in points]
+        self.normals = [np.asarray(n, dtype=np.float64).reshape(-1, 3) for n in normals]
+        self.radii = np.asarray(radii, dtype=np.float64)
+        obs = np.asarray(observed, dtype=np.float64).reshape(-1, 3)
+        self.observed = obs[:: subsample_stride(len(obs), max_points)]  # (N, 3) [m]
+        self._P = np.concatenate(self.points)  # (S, 3)
+        self._Nrm = np.concatenate(self.normals)
+        self._owner = np.concatenate([np.full(len(p), k, dtype=np.int32) for k, p in enumerate(self.points)])
+        self.device_name = str(device)
+        is_cuda = self.device_name.startswith("cuda")
+        backend = backend or ("warp" if is_cuda else "kdtree")
+        if backend not in BACKENDS:
+            raise UnknownChoiceError(choices_message("ICP backend", backend, BACKENDS))
+        self.backend = backend
+        if backend == "warp":
+            self._init_warp(lanes, use_graph)
+
+    # -- public --
+
+    def __call__(self, T: np.ndarray, iterations: int = 30, max_distance: float = 0.02,
+                 movable: Sequence[int] | None = None) -> np.ndarray:
+        """Refined poses of scenes T (B, K, 4, 4) or one scene (K, 4, 4), T_camera_object [m],
+        float64 of T's shape. `iterations` steps with correspondences within `max_distance` [m]
+        shrinking to a quarter of it; only the `movable` objects (indices, default all) move; a
+        scene with fewer than 10 observed points within `max_distance` of its objects' bounding
+        spheres comes back unchanged."""
+        T = np.array(T, dtype=np.float64)
+        single = T.ndim == 3
+        if single:
+            T = T[None]
+        if T.ndim != 4 or T.shape[1:] != (self.K, 4, 4):
+            raise ValueError(f"T must be (B, {self.K}, 4, 4) or ({self.K}, 4, 4), got {T.shape}")
+        mov = _movable_mask(self.K, movable)
+        if len(T) and int(iterations) > 0 and len(self.observed) and mov.any():
+            run = self._run_warp if self.backend == "warp" else self._run_kdtree
+            T = run(T, int(iterations), float(max_distance), mov)
+        return T[0] if single else T
+
+    # -- the KD-tree backend (CPU) --
+
+    def _run_kdtree(self, T: np.ndarray, n_it: int, max_distance: float, mov: np.ndarray) -> np.ndarray:
+        from scipy.spatial import cKDTree
+
+        B, K = len(T), self.K
+        obs, owner = self.observed, self._owner
+        near = np.min(np.linalg.norm(obs[None, :, None] - T[:, None, :, :3, 3], axis=3) - self.radii, axis=2)
+        keep = near < max_distance  # (B, N)
+        active = np.flatnonzero(keep.sum(axis=1) >= MIN_KEPT)
+        kept = [np.flatnonzero(keep[b]) for b in range(B)]
+        for dmax in _schedule(n_it, max_distance):
+            R, t = T[:, :, :3, :3], T[:, :, :3, 3]
+            Ro = R[:, owner]  # (B, S, 3, 3)
+            X = np.einsum("bsij,sj->bsi", Ro, self._P) + t[:, owner]
+            Nn = np.einsum("bsij,sj->bsi", Ro, self._Nrm)
+            vis = np.einsum("bsi,bsi->bs", X, Nn) < 0
+            sb, ss, so = [], [], []
+            for b in active:
+                vs = np.flatnonzero(vis[b])
+                if len(vs) == 0:
+                    continue
+                d, j = cKDTree(X[b, vs]).query(obs[kept[b]], k=1, distance_upper_bound=dmax)
+                ok = np.isfinite(d)
+                sb.append(np.full(int(ok.sum()), b)), ss.append(vs[j[ok]]), so.append(kept[b][ok])
+            if not sb:
+                continue
+            sb, ss, so = np.concatenate(sb), np.concatenate(ss), np.concatenate(so)
+            gid = sb * K + owner[ss]
+            src, nn, dst = X[sb, ss], Nn[sb, ss], obs[so]
+            A = np.concatenate([np.cross(src - t[sb, owner[ss]], nn), nn], axis=1)  # (M, 6)
+            rhs = -np.einsum("ij,ij->i", src - dst, nn)
+            order = np.argsort(gid, kind="stable")
+            groups, first, m = np.unique(gid[order], return_index=True, return_counts=True)
+            step = (m >= MIN_ROWS) & mov[groups % K]
+            if not step.any():
+                continue
+            A, rhs = A[order], rhs[order]
+            H = np.add.reduceat(A[:, :, None] * A[:, None, :], first, axis=0)[step]  # (G, 6, 6)
+            g = np.add.reduceat(A * rhs[:, None], first, axis=0)[step]
+            groups, m = groups[step], m[step]
+            H += 1e-6 * m[:, None, None] * np.eye(6)
+            x = np.linalg.solve(H, g[..., None])[..., 0]  # (G, 6)
+            bq, kq = np.divmod(groups, K)
+            T[bq, kq, :3, :3] = _exp_so3(x[:, :3]) @ T[bq, kq, :3, :3]
+            T[bq, kq, :3, 3] += x[:, 3:]
+        return T
+
+    # -- the Warp backend (CUDA; also runs on the CPU) --
+
+    def _init_warp(self, lanes: int | None, use_graph: bool) -> None:
+        import warp as wp
+
+        self.wp = wp
+        self.device = dev = wp.get_device(self.device_name)
+        self.lanes = int(lanes or (128 if dev.is_cuda else 1))
+        self.use_graph = bool(use_graph and dev.is_cuda)
+        self._pts = wp.array(self._P.astype(np.float32), dtype=wp.vec3, device=dev)
+        self._nrm = wp.array(self._Nrm.astype(np.float32), dtype=wp.vec3, device=dev)
+        self._own = wp.array(self._owner, dtype=wp.int32, device=dev)
+        self._rad = wp.array(self.radii.astype(np.float32), dtype=float, device=dev)
+        self._obs = wp.array(self.observed.astype(np.float32), dtype=wp.vec3, device=dev)
+        self._movable = wp.zeros(self.K, dtype=wp.int32, device=dev)
+        self._cap = 0
+        self._graphs: dict[tuple, object] = {}
+
+    def _grow(self, B: int) -> None:
+        wp, dev, K = self.wp, self.device, self.K
+        S, N = len(self._P), len(self.observed)
+        self._cap = B
+        self._graphs.clear()
+        self._R = wp.zeros((B, K), dtype=wp.mat33d, device=dev)
+        self._t = wp.zeros((B, K), dtype=wp.vec3d, device=dev)
+        self._x = wp.zeros((B, S), dtype=wp.vec3, device=dev)
+        self._n = wp.zeros((B, S), dtype=wp.vec3, device=dev)
+        self._keep = wp.zeros((B, N), dtype=wp.int32, device=dev)
+        self._corr = wp.zeros((B, N), dtype=wp.int32, device=dev)
+        self._H = wp.zeros((B, K), dtype=wp.spatial_matrixd, device=dev)
+        self._g = wp.zeros((B, K), dtype=wp.spatial_vectord, device=dev)
+        self._count = wp.zeros((B, K), dtype=wp.int32, device=dev)
+        if dev.is_cuda:
+            self._R_host = wp.zeros((B, K), dtype=wp.mat33d, device="cpu", pinned=True)
+            self._t_host = wp.zeros((B, K), dtype=wp.vec3d, device="cpu", pinned=True)
+        else:
+            self._R_host, self._t_host = self._R, self._t
+
+    def _launch(self, B: int, n_it: int, max_distance: float) -> None:
+        """The whole loop for the first B scenes: 3 clears and 1 launch, then 4 launches per iteration."""
+        from perception import kernels
+
+        wp, dev = self.wp, self.device
+        S, N, K = len(self._P), len(self.observed), self.K
+        self._H.zero_()
+        self._g.zero_()
+        self._count.zero_()
+        wp.launch(kernels.icp_keep, dim=(B, N), inputs=[self._obs, self._t, self._rad, max_distance],
+                  outputs=[self._keep], device=dev)
+        for dmax in _schedule(n_it, max_distance):
+            wp.launch(kernels.icp_transform, dim=(B, S), inputs=[self._pts, self._nrm, self._own, self._R, self._t],
+                      outputs=[self._x, self._n], device=dev)
+            wp.launch(kernels.icp_nearest, dim=(B, N), inputs=[self._obs, self._keep, self._x, float(dmax) ** 2],
+                      outputs=[self._corr], device=dev)
+            wp.launch(kernels.icp_normal_equations, dim=(B, K, self.lanes),
+                      inputs=[self._obs, self._corr, self._x, self._n, self._own, self._t, self.lanes],
+                      outputs=[self._H, self._g, self._count], device=dev)
+            wp.launch(kernels.icp_solve_update, dim=(B, K), inputs=[self._movable, MIN_ROWS],
+                      outputs=[self._H, self._g, self._count, self._R, self._t], device=dev)
+
+    def _run_warp(self, T: np.ndarray, n_it: int, max_distance: float, mov: np.ndarray) -> np.ndarray:
+        wp, dev = self.wp, self.device
+        B, K = len(T), self.K
+        if B > self._cap:
+            self._grow(max(B, 2 * self._cap))
+        self._R_host.numpy()[:B] = T[:, :, :3, :3]
+        self._t_host.numpy()[:B] = T[:, :, :3, 3]
+        self._movable.assign(mov.astype(np.int32))
+        if dev.is_cuda:
+            wp.copy(self._R, self._R_host, count=B * K)
+            wp.copy(self._t, self._t_host, count=B * K)
+        if self.use_graph:
+            key = (B, n_it, max_distance)
+            graph = self._graphs.get(key)
+            if graph is None:
+                with wp.ScopedCapture(device=dev) as capture:
+                    self._launch(B, n_it, max_distance)
+                graph = self._graphs[key] = capture.graph
+            wp.capture_launch(graph)
+        else:
+            self._launch(B, n_it, max_distance)
+        if dev.is_cuda:
+            wp.copy(self._R_host, self._R, count=B * K)
+            wp.copy(self._t_host, self._t, count=B * K)
+            wp.synchronize_device(dev)
+        T[:, :, :3, :3] = self._R_host.numpy()[:B]
+        T[:, :, :3, 3] = self._t_host.numpy()[:B]
+        return T
