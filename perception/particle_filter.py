@@ -720,9 +720,7 @@ class ParticleFilter:
                 self._active[k] = True
                 self._explain_away(best[0], placed)
                 # importance sampling: oversample the proposal, keep P by weight
-                cand = np.repeat(T[:1], p.oversample * P, axis=0)
-                cand[:, k] = self.propose(k, len(cand))
-                lwc = self._constrained(cand, self.scorer(cand))
+                cand, lwc = self._multistart(k, T[0])
                 i = int(np.argmax(lwc))
                 best = [cand[i].copy(), float(lwc[i])]
                 idx = systematic_resample(normalized_weights(self._lambda(lwc, p.ess_start) * lwc), self.rng, P)
@@ -760,6 +758,63 @@ class ParticleFilter:
         return FilterResult(best_T, best_lw, tuple(trace), T, weights, self.plane, time.perf_counter() - t0)
 
     # -- refinement --
+
+    def start_points(self, k: int, max_starts: int = 8) -> list:
+        """Distinct places (each a set of cells (n, 3) [m], camera frame) where object k could sit:
+        farthest-point samples, at least its radius apart, of the foreground cells the placed
+        objects leave unexplained, each with the cells within its radius."""
+        cells, r = self.fg_cells, self.priors[k].radius
+        if self._fg_p is not None:
+            cells = cells[self._fg_p >= 0.5 * self._fg_p.max()]
+        if len(cells) == 0:
+            return []
+        out = [cells[np.linalg.norm(cells - cells[c], axis=1) < r] for c in farthest_points(cells, r, max_starts)]
+        return [c for c in out if len(c) >= 5]
+
+    def canonical_poses(self, k: int, cells: np.ndarray, yaws: int = 2) -> np.ndarray:
+        """Poses (6 * yaws, 4, 4) of object k over the observed `cells` (n, 3) [m]: each box face
+        down at `yaws` turns about the plane normal (a random offset), centred behind the cells'
+        centroid (half the radius along the viewing ray) and resting on the plane, or on whatever
+        lies under it if the cells rise higher than the object does in that orientation."""
+        prior, nrm = self.priors[k], self.plane.normal
+        c = cells.mean(axis=0)
+        centre = c + c / np.linalg.norm(c) * 0.5 * prior.radius
+        top = float(self.plane.height(cells).max())
+        yaw = self.rng.uniform(0, 2 * np.pi) + np.arange(yaws) * 2 * np.pi / yaws
+        R = np.einsum("yij,fjk->yfik", exp_so3(nrm[None] * yaw[:, None]), self._face_down(k)).reshape(-1, 3, 3)
+        up = np.einsum("nij,hj->nhi", R, prior.hull) @ nrm  # hull heights above the centre
+        low, extent = up.min(axis=1), up.max(axis=1) - up.min(axis=1)
+        base = np.where(top > extent + 0.015, top - extent, 0.0)
+        T = np.tile(np.eye(4), (len(R), 1, 1))
+        T[:, :3, :3] = R
+        T[:, :3, 3] = centre - (self.plane.height(centre[None])[0] - base + low)[:, None] * nrm
+        return T
+
+    def _multistart(self, k: int, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Candidates (M, K, 4, 4) for object k in scene T (K, 4, 4) and their log-likelihoods (M,):
+        the oversampled initial proposal, plus canonical poses (`canonical_poses`) at each of the
+        distinct `start_points`, each ICP-refined (object k only, to the points near its start).
+        Rough draws score alike wherever they land; only fitted poses tell a mug's place from a
+        box's, so every place competes on locally fitted poses and the greedy per-object search
+        does not settle in the first basin its particles find."""
+        p = self.params
+        cand = np.repeat(T[None], p.oversample * p.particles, axis=0)
+        cand[:, k] = self.propose(k, len(cand))
+        lw = self._constrained(cand, self.scorer(cand))
+        refined = []
+        for cells in self.start_points(k):
+            centre = cells.mean(axis=0)
+            near = self.fg_points[np.linalg.norm(self.fg_points - centre, axis=1) < 2 * self.priors[k].radius]
+            near = near[:: max(1, len(near) // 1000)]
+            for pose in self.canonical_poses(k, cells):
+                S = T.copy()
+                S[k] = pose
+                refined.append(self.icp(S, iterations=10, movable=[k], observed=near))
+        if refined:
+            refined = np.stack(refined)
+            cand = np.concatenate([cand, refined])
+            lw = np.concatenate([lw, self._constrained(refined, self.scorer(refined))])
+        return cand, lw
 
     def _inject_refined(self, T: np.ndarray, lw: np.ndarray, best: list, movable) -> tuple[np.ndarray, np.ndarray]:
         """ICP the best distinct hypotheses, score them, and put them in place of the worst particles."""
@@ -924,14 +979,15 @@ class ParticleFilter:
             return refined[j].copy(), float(scores[j])
         return best_T, best_lw
 
-    def icp(self, T: np.ndarray, iterations: int | None = None, movable: Sequence[int] | None = None) -> np.ndarray:
+    def icp(self, T: np.ndarray, iterations: int | None = None, movable: Sequence[int] | None = None,
+            observed: np.ndarray | None = None) -> np.ndarray:
         """Multi-object point-to-plane ICP of a scene T (K, 4, 4) to the observed points above the
-        plane: each observed point pulls on the nearest visible model point of any object; only the
-        `movable` objects (default all) move."""
+        plane (or to `observed` (n, 3) [m]): each observed point pulls on the nearest visible model
+        point of any object; only the `movable` objects (default all) move."""
         p = self.params
         T = np.array(T, dtype=np.float64)
         K = len(self.priors)
-        obs = self.fg_points
+        obs = self.fg_points if observed is None else observed
         centres = T[:, :3, 3]
         near = np.min(np.linalg.norm(obs[:, None] - centres[None], axis=2) - [q.radius for q in self.priors], axis=1)
         obs = obs[near < p.icp_max_distance]
@@ -970,6 +1026,17 @@ class ParticleFilter:
                 T[k, :3, :3] = dR @ T[k, :3, :3]
                 T[k, :3, 3] = c + x[3:]
         return T
+
+
+def farthest_points(points: np.ndarray, spacing: float, max_count: int) -> list[int]:
+    """Indices of up to `max_count` of `points` (N, 3), each more than `spacing` [m] from all the
+    others chosen: farthest-point sampling from the point nearest the centroid."""
+    chosen = [int(np.argmin(np.linalg.norm(points - points.mean(axis=0), axis=1)))]
+    dist = np.linalg.norm(points - points[chosen[0]], axis=1)
+    while len(chosen) < max_count and dist.max() > spacing:
+        chosen.append(int(np.argmax(dist)))
+        dist = np.minimum(dist, np.linalg.norm(points - points[chosen[-1]], axis=1))
+    return chosen
 
 
 def _components(points: np.ndarray, radius: float) -> np.ndarray:

@@ -16,6 +16,7 @@ from perception.particle_filter import (
     ShapePrior,
     downsample_depth,
     exp_so3,
+    farthest_points,
     random_rotations,
     rotation_angle,
 )
@@ -161,3 +162,67 @@ def test_assignment_exchange_moves_a_misplaced_object_back_to_its_points(scene):
     # the well-placed object stays (the joint ICP may nudge it)
     assert np.linalg.norm(best[0][1, :3, 3] - gt[1, :3, 3]) < 0.005
     assert rotation_angle(best[0][1, :3, :3], gt[1, :3, :3]) < np.radians(3)
+
+
+def test_farthest_points_are_spaced_and_cover_the_points():
+    pts = np.random.default_rng(0).uniform(0, 0.3, size=(500, 3))
+    idx = farthest_points(pts, 0.05, 10_000)
+    chosen = pts[idx]
+    gaps = np.linalg.norm(chosen[:, None] - chosen[None], axis=2)[np.triu_indices(len(idx), 1)]
+    assert np.all(gaps > 0.05)
+    assert np.linalg.norm(pts[:, None] - chosen[None], axis=2).min(axis=1).max() <= 0.05  # none left uncovered
+    assert len(farthest_points(pts, 0.05, 3)) == 3 and farthest_points(pts, 1.0, 10) == idx[:1]
+
+
+def test_start_points_are_places_on_every_object(scene):
+    f, names, meshes = scene
+    gt = np.stack([f.ground_truth[n].matrix for n in names])
+    pf = ParticleFilter(meshes, names, f, np.random.default_rng(0), FilterParams(particles=4, iterations=1),
+                        scorer=lambda T: np.zeros(len(T)))
+    cells = {tuple(c) for c in np.round(pf.fg_cells, 9)}
+    for k in range(2):
+        r = pf.priors[k].radius
+        starts = pf.start_points(k)
+        assert 1 <= len(starts) <= 8
+        for c in starts:  # foreground cells, within one object radius of one another
+            assert {tuple(x) for x in np.round(c, 9)} <= cells
+            assert np.linalg.norm(c[:, None] - c[None], axis=2).max() < 2 * r
+        centres = np.array([c.mean(axis=0) for c in starts])
+        for j in range(2):  # some place lies on every object
+            assert np.min(np.linalg.norm(centres - gt[j, :3, 3], axis=1)) < pf.priors[j].radius + r
+
+
+def test_canonical_poses_rest_on_the_plane_or_on_what_is_under_them(scene):
+    f, names, meshes = scene
+    pf = ParticleFilter(meshes, names, f, np.random.default_rng(0), FilterParams(particles=4, iterations=1),
+                        scorer=lambda T: np.zeros(len(T)))
+    prior = pf.priors[0]
+    low_cells = pf.start_points(0)[0]
+    low_cells = low_cells - pf.plane.normal * (pf.plane.height(low_cells).max() - 0.01)  # at most 1 cm high
+    T = pf.canonical_poses(0, low_cells, yaws=3)
+    assert T.shape == (18, 4, 4)
+    assert np.allclose(np.einsum("nij,nkj->nik", T[:, :3, :3], T[:, :3, :3]), np.eye(3), atol=1e-9)
+    heights = np.array([pf.plane.height(prior.hull @ t[:3, :3].T + t[:3, 3]) for t in T])
+    assert np.allclose(heights.min(axis=1), 0.0, atol=1e-6)  # resting on the table
+    assert len({tuple(np.round(t[:3, :3], 6).ravel()) for t in T}) == 18  # all different
+    high_cells = low_cells + pf.plane.normal * 0.30  # a 31 cm high place: on top of something
+    heights = np.array([pf.plane.height(prior.hull @ t[:3, :3].T + t[:3, 3]) for t in pf.canonical_poses(0, high_cells)])
+    assert np.allclose(heights.max(axis=1), 0.31, atol=1e-6)  # its top at the place's top
+
+
+def test_multistart_fits_an_object_at_its_own_points(scene):
+    """With object 1 in place and object 0 away, the multi-start candidates (rough draws plus
+    ICP-fitted canonical poses) hold a pose of object 0 within 1.5 cm of its ground truth (ADD-S;
+    the anneal that follows refines it)."""
+    f, names, meshes = scene
+    gt = np.stack([f.ground_truth[n].matrix for n in names])
+    score = _pose_cost(gt)
+    pf = ParticleFilter(meshes, names, f, np.random.default_rng(1), FilterParams(particles=20, iterations=1),
+                        scorer=score)
+    T = gt.copy()
+    T[0, 0, 3] += 50.0
+    cand, lw = pf._multistart(0, T)
+    assert cand.shape[1:] == (2, 4, 4) and len(cand) == len(lw) > 4 * 20
+    assert np.all(cand[:, 1] == gt[1])  # the placed object does not move
+    best = cand[int(np.argmax(lw))]
+    assert add_s(best[0], gt[0], model_points(meshes[names[0]])) < 0.015
