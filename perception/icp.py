@@ -143,6 +143,8 @@ class SceneICP:
         self.observed = obs[:: subsample_stride(len(obs), max_points)]  # (N, 3) [m]
         self._P = np.concatenate(self.points)  # (S, 3)
         self._Nrm = np.concatenate(self.normals)
+        ends = np.cumsum([len(p) for p in self.points])
+        self._slices = [slice(int(e - len(p)), int(e)) for e, p in zip(ends, self.points)]
         self._owner = np.concatenate([np.full(len(p), k, dtype=np.int32) for k, p in enumerate(self.points)])
         self.device_name = str(device)
         is_cuda = self.device_name.startswith("cuda")
@@ -186,10 +188,12 @@ class SceneICP:
         active = np.flatnonzero(keep.sum(axis=1) >= MIN_KEPT)
         kept = [np.flatnonzero(keep[b]) for b in range(B)]
         for dmax in _schedule(n_it, max_distance):
-            R, t = T[:, :, :3, :3], T[:, :, :3, 3]
-            Ro = R[:, owner]  # (B, S, 3, 3)
-            X = np.einsum("bsij,sj->bsi", Ro, self._P) + t[:, owner]
-            Nn = np.einsum("bsij,sj->bsi", Ro, self._Nrm)
+            t = T[:, :, :3, 3]
+            X, Nn = np.empty((B, len(owner), 3)), np.empty((B, len(owner), 3))  # (B, S, 3) camera frame
+            for k, sl in enumerate(self._slices):
+                RT = np.swapaxes(T[:, k, :3, :3], 1, 2)
+                X[:, sl] = self.points[k] @ RT + t[:, k, None]
+                Nn[:, sl] = self.normals[k] @ RT
             vis = np.einsum("bsi,bsi->bs", X, Nn) < 0
             sb, ss, so = [], [], []
             for b in active:

@@ -159,3 +159,26 @@ def test_unknown_backend():
     p, n = _samples(MODELS[0], 50, seed=0)
     with pytest.raises(UnknownChoiceError, match="kdtree"):
         SceneICP([p], [n], [0.1], p, backend="octree")
+
+
+def _cuda_count() -> int:
+    import warp as wp
+
+    return wp.get_cuda_device_count()
+
+
+@pytest.mark.skipif(_cuda_count() == 0, reason="no CUDA device")
+@pytest.mark.parametrize("use_graph", [True, False])
+def test_cuda_matches_reference(small, use_graph):
+    """The default GPU path (CUDA graph replay included: a second call with another `movable`
+    mask reuses the graph and must honour the new mask)."""
+    pts, nrm, radii, obs, T, T0, ref = small
+    icp = SceneICP(pts, nrm, radii, obs, device="cuda:0", use_graph=use_graph)
+    assert icp.backend == "warp"
+    out = icp(T0, iterations=10)
+    dt, dr = _errors(out, ref)
+    assert dt.max() < 5e-4 and np.degrees(dr.max()) < 0.3
+    again = icp(T0, iterations=10, movable=[1])
+    np.testing.assert_array_equal(again[:, [0, 2]], T0[:, [0, 2]])
+    want = icp_reference(pts, nrm, radii, obs, T0, iterations=10, movable=[1])
+    assert _errors(again, want)[0].max() < 5e-4

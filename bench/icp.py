@@ -1,0 +1,159 @@
+"""Batched scene ICP (`perception.icp.SceneICP`) against the per-scene loop it replaces.
+
+Synthetic scene: K trimesh primitives (boxes, a cylinder) side by side ~0.7 m from the camera,
+`--samples` surface samples each, `--observed` camera-facing points sampled from the true poses;
+B hypotheses, each object 1 cm / 5 degrees off. "per-scene" is `ParticleFilter.icp`'s scheme (one
+scene at a time, a Python loop over iterations and objects; correspondences from the brute-force
+device kernel `kernels.nearest_point` on CUDA, a SciPy KD-tree on the CPU), "batched" is SceneICP
+(backend warp on CUDA (a CUDA graph), kdtree on the CPU; `--backends` to choose). Prints ms per call
+of B scenes, the largest pose difference from the per-scene loop's answers, and the translation
+error to truth (median and max over objects and scenes; both versions share the scheme's local
+minima, e.g. a flat box seen face-on slides in its plane).
+
+    .venv/bin/python -m bench.icp --device cuda:0
+    .venv/bin/python -m bench.icp --device cpu --batches 1 4
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from perception.icp import MIN_ROWS, SceneICP, _exp_so3, _schedule, subsample_stride
+
+
+def scene(rng: np.random.Generator, K: int, n_samples: int, n_observed: int):
+    """Model samples, normals, radii (per object), observed points (N, 3) and true poses (K, 4, 4)."""
+    import trimesh
+
+    shapes = [trimesh.creation.box(extents=(0.06, 0.04, 0.10)),
+              trimesh.creation.cylinder(radius=0.03, height=0.08, sections=32),
+              trimesh.creation.box(extents=(0.08, 0.05, 0.03))]
+    pts, nrm, radii, obs = [], [], [], []
+    T = np.tile(np.eye(4), (K, 1, 1))
+    for k in range(K):
+        mesh = shapes[k % len(shapes)]
+        p, f = trimesh.sample.sample_surface(mesh, n_samples, seed=int(rng.integers(2**31)))
+        pts.append(np.asarray(p)), nrm.append(np.asarray(mesh.face_normals[f]))
+        radii.append(float(np.linalg.norm(mesh.vertices, axis=1).max()))
+        T[k, :3, :3] = _exp_so3(rng.normal(size=3))
+        T[k, :3, 3] = [(k - (K - 1) / 2) * 0.16, 0.0, 0.7]
+        q, g = trimesh.sample.sample_surface(mesh, n_observed // K * 2, seed=int(rng.integers(2**31)))
+        x, xn = np.asarray(q) @ T[k, :3, :3].T + T[k, :3, 3], mesh.face_normals[g] @ T[k, :3, :3].T
+        obs.append(x[np.einsum("ij,ij->i", x, xn) < 0])
+    obs = np.concatenate(obs)
+    return pts, nrm, radii, obs + 0.001 * rng.normal(size=obs.shape), T
+
+
+def perturb(T: np.ndarray, rng: np.random.Generator, B: int) -> np.ndarray:
+    out = np.repeat(T[None], B, axis=0)
+    for b in range(B):
+        for k in range(len(T)):
+            a, d = rng.normal(size=3), rng.normal(size=3)
+            out[b, k, :3, :3] = _exp_so3(a / np.linalg.norm(a) * np.radians(5.0)) @ T[k, :3, :3]
+            out[b, k, :3, 3] += d / np.linalg.norm(d) * 0.01
+    return out
+
+
+class PerScene:
+    """`ParticleFilter.icp`'s loop, one scene (K, 4, 4) per call, with the same observed points."""
+
+    def __init__(self, pts, nrm, radii, obs, device: str) -> None:
+        self.pts, self.nrm, self.radii, self.obs = pts, nrm, np.asarray(radii), obs
+        self.nearest = None
+        if device.startswith("cuda"):
+            from perception.particle_filter import NearestPoints
+
+            self.nearest = NearestPoints(device)
+
+    def __call__(self, T: np.ndarray, n_it: int, max_distance: float = 0.02) -> np.ndarray:
+        from scipy.spatial import cKDTree
+
+        T = np.array(T, dtype=np.float64)
+        obs = self.obs
+        near = np.min(np.linalg.norm(obs[:, None] - T[None, :, :3, 3], axis=2) - self.radii, axis=1)
+        obs = obs[near < max_distance]
+        if len(obs) < 10:
+            return T
+        for dmax in _schedule(n_it, max_distance):
+            X, Nn, O = [], [], []
+            for k in range(len(T)):
+                x = self.pts[k] @ T[k, :3, :3].T + T[k, :3, 3]
+                n = self.nrm[k] @ T[k, :3, :3].T
+                vis = np.einsum("ij,ij->i", n, x) < 0
+                X.append(x[vis]), Nn.append(n[vis]), O.append(np.full(int(vis.sum()), k))
+            X, Nn, O = np.concatenate(X), np.concatenate(Nn), np.concatenate(O)
+            if self.nearest is not None:
+                dist, j = self.nearest(X, obs, dmax)
+            else:
+                dist, j = cKDTree(X).query(obs, k=1, distance_upper_bound=dmax)
+            ok = np.isfinite(dist)
+            for k in range(len(T)):
+                sel = ok & (O[np.minimum(j, len(X) - 1)] == k)
+                if sel.sum() < MIN_ROWS:
+                    continue
+                src, nn, dst = X[j[sel]], Nn[j[sel]], obs[sel]
+                c = T[k, :3, 3].copy()
+                A = np.concatenate([np.cross(src - c, nn), nn], axis=1)
+                b = -np.einsum("ij,ij->i", src - dst, nn)
+                x = np.linalg.solve(A.T @ A + 1e-6 * len(A) * np.eye(6), A.T @ b)
+                T[k, :3, :3] = _exp_so3(x[:3]) @ T[k, :3, :3]
+                T[k, :3, 3] = c + x[3:]
+        return T
+
+
+def _time(fn, repeat: int) -> tuple[float, np.ndarray]:
+    out = fn()  # warm-up: compilation, graph capture, buffer growth
+    t0 = time.perf_counter()
+    for _ in range(repeat):
+        out = fn()
+    return (time.perf_counter() - t0) / repeat * 1e3, out
+
+
+def _truth(Ta: np.ndarray, Tb: np.ndarray) -> str:
+    dt = np.linalg.norm(Ta[..., :3, 3] - Tb[..., :3, 3], axis=-1) * 1e3
+    return f"{np.median(dt):.2f} / {dt.max():.1f}"
+
+
+def _err(Ta: np.ndarray, Tb: np.ndarray) -> tuple[float, float]:
+    dt = np.linalg.norm(Ta[..., :3, 3] - Tb[..., :3, 3], axis=-1).max()
+    c = (np.einsum("...ij,...ij->...", Ta[..., :3, :3], Tb[..., :3, :3]) - 1.0) / 2.0
+    return float(dt), float(np.degrees(np.arccos(np.clip(c, -1, 1)).max()))
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--batches", type=int, nargs="+", default=[1, 4, 16])
+    ap.add_argument("--iterations", type=int, default=30)
+    ap.add_argument("--objects", type=int, default=3)
+    ap.add_argument("--samples", type=int, default=1500)
+    ap.add_argument("--observed", type=int, default=12000)
+    ap.add_argument("--backends", nargs="+", default=None, help="warp and/or kdtree (default: the device's)")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    rng = np.random.default_rng(args.seed)
+    pts, nrm, radii, obs, T_true = scene(rng, args.objects, args.samples, args.observed)
+    obs = obs[:: subsample_stride(len(obs), 4000)]  # the same points for both
+    backends = args.backends or ["warp" if args.device.startswith("cuda") else "kdtree"]
+    print(f"device {args.device}, K={args.objects}, {args.samples} samples/object, {len(obs)} observed points, "
+          f"{args.iterations} iterations")
+    old = PerScene(pts, nrm, radii, obs, args.device)
+    icps = {b: SceneICP(pts, nrm, radii, obs, device=args.device, backend=b) for b in backends}
+    print(f"{'B':>4} {'version':>16} {'ms/call':>10} {'ms/scene':>10} {'vs per-scene mm/deg':>20} {'truth med/max mm':>17}")
+    for B in args.batches:
+        T0 = perturb(T_true, rng, B)
+        ms, ref = _time(lambda: np.stack([old(T, args.iterations) for T in T0]), args.repeat)
+        print(f"{B:>4} {'per-scene':>16} {ms:>10.2f} {ms / B:>10.2f} {'':>20} {_truth(ref, T_true):>17}")
+        for name, icp in icps.items():
+            ms, out = _time(lambda icp=icp: icp(T0, iterations=args.iterations), args.repeat)
+            dt, dr = _err(out, ref)
+            print(f"{B:>4} {'batched ' + name:>16} {ms:>10.2f} {ms / B:>10.2f} {f'{dt * 1e3:.3f} / {dr:.3f}':>20} "
+                  f"{_truth(out, T_true):>17}")
+
+
+if __name__ == "__main__":
+    main()
