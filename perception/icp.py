@@ -179,6 +179,9 @@ class SceneICP:
     # -- the KD-tree backend (CPU) --
 
     def _run_kdtree(self, T: np.ndarray, n_it: int, max_distance: float, mov: np.ndarray) -> np.ndarray:
+        """T (B, K, 4, 4) refined in place: one KD-tree of the visible samples per scene and
+        iteration (the only per-scene loop), the normal equations of all (scene, object) pairs
+        summed by one segmented reduction and solved by one batched solve."""
         from scipy.spatial import cKDTree
 
         B, K = len(T), self.K
@@ -287,6 +290,8 @@ class SceneICP:
                       outputs=[self._H, self._g, self._count, self._R, self._t], device=dev)
 
     def _run_warp(self, T: np.ndarray, n_it: int, max_distance: float, mov: np.ndarray) -> np.ndarray:
+        """T (B, K, 4, 4) refined in place on the device: poses up, the loop (a graph replay on
+        CUDA), poses down; one synchronisation per call."""
         wp, dev = self.wp, self.device
         B, K = len(T), self.K
         if B > self._cap:
