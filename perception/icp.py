@@ -7,9 +7,9 @@ linearised point-to-plane step about its own centre. This is `ParticleFilter.icp
 the scenes of a batch processed together:
 
 - on "cuda:N" (backend "warp"), four kernel launches per iteration for the whole batch
-  (`perception.kernels.icp_transform`, `icp_nearest` (brute force over all samples),
-  `icp_normal_equations`, `icp_solve_update` (a float64 Cholesky solve and the pose update on
-  the device)), so the loop never waits for the host; on CUDA the whole loop is captured in a CUDA
+  (`perception.kernels.icp_transform`, `icp_nearest` (brute force over the samples of the objects
+  whose bounding spheres come that near), `icp_normal_equations`, `icp_solve_update` (a float64
+  Cholesky solve and the pose update on the device)), so the loop never waits for the host; on CUDA the whole loop is captured in a CUDA
   graph per (batch size, iterations, max_distance) and costs one launch;
 - on "cpu" (backend "kdtree"), SciPy KD-trees per scene (the brute force is slow on a CPU) and
   NumPy for everything else, batched over scenes and objects.
@@ -243,6 +243,8 @@ class SceneICP:
         self._own = wp.array(self._owner, dtype=wp.int32, device=dev)
         self._rad = wp.array(self.radii.astype(np.float32), dtype=float, device=dev)
         self._obs = wp.array(self.observed.astype(np.float32), dtype=wp.vec3, device=dev)
+        starts = np.concatenate([[0], np.cumsum([len(p) for p in self.points])]).astype(np.int32)
+        self._starts = wp.array(starts, dtype=wp.int32, device=dev)
         self._movable = wp.zeros(self.K, dtype=wp.int32, device=dev)
         self._cap = 0
         self._graphs: dict[tuple, object] = {}
@@ -281,7 +283,8 @@ class SceneICP:
         for dmax in _schedule(n_it, max_distance):
             wp.launch(kernels.icp_transform, dim=(B, S), inputs=[self._pts, self._nrm, self._own, self._R, self._t],
                       outputs=[self._x, self._n], device=dev)
-            wp.launch(kernels.icp_nearest, dim=(B, N), inputs=[self._obs, self._keep, self._x, float(dmax) ** 2],
+            wp.launch(kernels.icp_nearest, dim=(B, N),
+                      inputs=[self._obs, self._keep, self._x, self._starts, self._t, self._rad, float(dmax)],
                       outputs=[self._corr], device=dev)
             wp.launch(kernels.icp_normal_equations, dim=(B, K, self.lanes),
                       inputs=[self._obs, self._corr, self._x, self._n, self._own, self._t, self.lanes],

@@ -752,23 +752,30 @@ def icp_nearest(
     observed: wp.array(dtype=wp.vec3),
     keep: wp.array2d(dtype=wp.int32),
     x: wp.array2d(dtype=wp.vec3),
-    max_dist2: float,
+    sample_start: wp.array(dtype=wp.int32),
+    t: wp.array2d(dtype=wp.vec3d),
+    radius: wp.array(dtype=float),
+    max_dist: float,
     corr: wp.array2d(dtype=wp.int32),
 ):
     """Per (scene b, observed point i): the index of the nearest camera-frame sample x[b, :]
-    (lowest index on a tie) closer than sqrt(max_dist2) [m], or -1 (none, or i not kept).
-    Brute force over all S samples: on a GPU cheaper than building any search structure."""
+    (lowest index on a tie) closer than max_dist [m], or -1 (none, or i not kept). Brute force
+    over the samples of each object k (sample_start[k]..sample_start[k + 1]) whose bounding
+    sphere (t[b, k], radius[k]) comes within max_dist (+ 0.1 mm) of the point: on a GPU cheaper
+    than building any search structure, and exact (no sample of a skipped object is that near)."""
     b, i = wp.tid()
     arg = int(-1)
     if keep[b, i] != 0:
         q = observed[i]
-        best = max_dist2
-        for s in range(x.shape[1]):
-            d = x[b, s] - q
-            d2 = wp.dot(d, d)
-            if d2 < best:
-                best = d2
-                arg = s
+        best = max_dist * max_dist
+        for k in range(t.shape[1]):
+            if wp.length(q - wp.vec3(t[b, k])) < radius[k] + max_dist + 1.0e-4:
+                for s in range(sample_start[k], sample_start[k + 1]):
+                    d = x[b, s] - q
+                    d2 = wp.dot(d, d)
+                    if d2 < best:
+                        best = d2
+                        arg = s
     corr[b, i] = arg
 
 
