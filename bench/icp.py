@@ -2,7 +2,7 @@
 
 Synthetic scene: K trimesh primitives (boxes, a cylinder) side by side ~0.7 m from the camera,
 `--samples` surface samples each, `--observed` camera-facing points sampled from the true poses;
-B hypotheses, each object 1 cm / 5 degrees off. "per-scene" is `ParticleFilter.icp`'s scheme (one
+B hypotheses, each object 1 cm / 5 degrees off. "per-scene" is the former `ParticleFilter.icp` (one
 scene at a time, a Python loop over iterations and objects; correspondences from the brute-force
 device kernel `kernels.nearest_point` on CUDA, a SciPy KD-tree on the CPU), "batched" is SceneICP
 (backend warp on CUDA (a CUDA graph), kdtree on the CPU; `--backends` to choose). Prints ms per call
@@ -57,16 +57,40 @@ def perturb(T: np.ndarray, rng: np.random.Generator, B: int) -> np.ndarray:
     return out
 
 
+class DeviceNearest:
+    """The old correspondence search: `kernels.nearest_point` (brute force, one thread per query)
+    on `device`, with a host round trip per call (upload points and queries, download answers)."""
+
+    def __init__(self, device: str) -> None:
+        import warp as wp
+
+        self.wp, self.device = wp, wp.get_device(device)
+
+    def __call__(self, points: np.ndarray, query: np.ndarray, max_distance: float) -> tuple[np.ndarray, np.ndarray]:
+        """(distance [m], index) per query point, (inf, len(points)) where none is that near."""
+        from perception import kernels
+
+        wp, dev = self.wp, self.device
+        q = wp.array(np.asarray(query, np.float32), dtype=wp.vec3, device=dev)
+        p = wp.array(np.asarray(points, np.float32), dtype=wp.vec3, device=dev)
+        idx = wp.zeros(len(query), dtype=wp.int32, device=dev)
+        d2 = wp.zeros(len(query), dtype=float, device=dev)
+        wp.launch(kernels.nearest_point, dim=len(query), inputs=[q, p, len(points), float(max_distance) ** 2],
+                  outputs=[idx, d2], device=dev)
+        j = idx.numpy().astype(np.int64)
+        return np.where(j < len(points), np.sqrt(d2.numpy().astype(np.float64)), np.inf), j
+
+
 class PerScene:
     """`ParticleFilter.icp`'s loop, one scene (K, 4, 4) per call, with the same observed points."""
 
     def __init__(self, pts, nrm, radii, obs, device: str) -> None:
         self.pts, self.nrm, self.radii, self.obs = pts, nrm, np.asarray(radii), obs
-        self.nearest = None
-        if device.startswith("cuda"):
-            from perception.particle_filter import NearestPoints
+        from perception import kernels
 
-            self.nearest = NearestPoints(device)
+        self.nearest = None
+        if device.startswith("cuda") and hasattr(kernels, "nearest_point"):
+            self.nearest = DeviceNearest(device)
 
     def __call__(self, T: np.ndarray, n_it: int, max_distance: float = 0.02) -> np.ndarray:
         from scipy.spatial import cKDTree
