@@ -23,9 +23,13 @@ while their diffusion anneals. Beyond the seed:
 - physical constraints: a hypothesis whose object sinks into the table, or into another object,
   beyond a tolerance, or whose object is out of view or wholly hidden behind the observed surface,
   gets zero weight (exact convex-hull heights; voxel signed-distance grids; probe points);
-- local refinement of the best hypotheses by multi-object point-to-plane ICP (SciPy KD-trees, so
-  it runs where open3d is absent), each observed point pulling on the object nearest to it; the
-  refined hypotheses go back into the particle set after each stage.
+- local refinement of the best hypotheses by multi-object point-to-plane ICP, batched over scenes
+  (`perception.icp.SceneICP`: Warp kernels on a GPU, SciPy KD-trees on the CPU, so it runs where
+  open3d is absent), each observed point pulling on the object nearest to it; the refined
+  hypotheses go back into the particle set after each stage;
+- a multi-start per-object search: each object's proposals include ICP-fitted canonical poses
+  (every box face down) at distinct places of the points left unexplained, so that the places
+  compete on fitted poses rather than on rough draws.
 
 The scoring is pluggable: any callable mapping poses (P, K, 4, 4) to log-likelihoods (P,);
 `RenderScorer` wraps `perception.likelihood.SceneLikelihood` (Warp, CPU or CUDA) at a reduced
@@ -282,43 +286,6 @@ class ConstraintKernel:
         return host.max(axis=1).astype(np.float64)
 
 
-class NearestPoints:
-    """The ICP's correspondence search, `cKDTree(points).query(query, distance_upper_bound=d)`'s
-    (distance, index) answer (inf and len(points) where none is that near), by the brute-force
-    Warp kernel `kernels.nearest_point` on `device` (buffers grow to the largest call)."""
-
-    def __init__(self, device: str) -> None:
-        import warp as wp
-
-        self.wp, self.device = wp, wp.get_device(device)
-        self._cap_q = self._cap_p = 0
-
-    def _buffers(self, nq: int, npts: int) -> None:
-        wp, dev = self.wp, self.device
-        if nq > self._cap_q:
-            self._cap_q = max(nq, 2 * self._cap_q)
-            self._q = wp.zeros(self._cap_q, dtype=wp.vec3, device=dev)
-            self._idx = wp.zeros(self._cap_q, dtype=wp.int32, device=dev)
-            self._d2 = wp.zeros(self._cap_q, dtype=float, device=dev)
-        if npts > self._cap_p:
-            self._cap_p = max(npts, 2 * self._cap_p)
-            self._p = wp.zeros(self._cap_p, dtype=wp.vec3, device=dev)
-
-    def __call__(self, points: np.ndarray, query: np.ndarray, max_distance: float) -> tuple[np.ndarray, np.ndarray]:
-        wp = self.wp
-        nq, npts = len(query), len(points)
-        self._buffers(nq, npts)
-        self._q.assign(np.pad(np.asarray(query, np.float32), ((0, self._cap_q - nq), (0, 0))))
-        self._p.assign(np.pad(np.asarray(points, np.float32), ((0, self._cap_p - npts), (0, 0))))
-        from perception import kernels
-
-        wp.launch(kernels.nearest_point, dim=nq, inputs=[self._q, self._p, npts, float(max_distance) ** 2],
-                  outputs=[self._idx, self._d2], device=self.device)
-        idx = self._idx.numpy()[:nq].astype(np.int64)
-        dist = np.where(idx < npts, np.sqrt(self._d2.numpy()[:nq].astype(np.float64)), np.inf)
-        return dist, idx
-
-
 # --- scorers ----------------------------------------------------------------------------------
 
 
@@ -441,8 +408,11 @@ class ParticleFilter:
         self.scorer = scorer
         dev = scorer.likelihood.device.alias if isinstance(scorer, RenderScorer) else device
         self.constraint_kernel = ConstraintKernel(self.priors, self.plane, frame, params.min_visible, str(dev))
-        # ICP correspondences: a KD-tree on the CPU, brute force on a GPU (None: the KD-tree)
-        self.nearest = NearestPoints(str(dev)) if str(dev).startswith("cuda") else None
+        from perception.icp import SceneICP
+
+        # batched ICP: Warp kernels (one CUDA graph per batch shape) on a GPU, KD-trees on the CPU
+        self.scene_icp = SceneICP([q.points for q in self.priors], [q.normals for q in self.priors],
+                                  [q.radius for q in self.priors], self.fg_points, str(dev))
 
     # -- observation-derived hypotheses --
 
@@ -793,7 +763,7 @@ class ParticleFilter:
     def _multistart(self, k: int, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Candidates (M, K, 4, 4) for object k in scene T (K, 4, 4) and their log-likelihoods (M,):
         the oversampled initial proposal, plus canonical poses (`canonical_poses`) at each of the
-        distinct `start_points`, each ICP-refined (object k only, to the points near its start).
+        distinct `start_points`, each ICP-refined (object k only).
         Rough draws score alike wherever they land; only fitted poses tell a mug's place from a
         box's, so every place competes on locally fitted poses and the greedy per-object search
         does not settle in the first basin its particles find."""
@@ -801,17 +771,11 @@ class ParticleFilter:
         cand = np.repeat(T[None], p.oversample * p.particles, axis=0)
         cand[:, k] = self.propose(k, len(cand))
         lw = self._constrained(cand, self.scorer(cand))
-        refined = []
-        for cells in self.start_points(k):
-            centre = cells.mean(axis=0)
-            near = self.fg_points[np.linalg.norm(self.fg_points - centre, axis=1) < 2 * self.priors[k].radius]
-            near = near[:: max(1, len(near) // 1000)]
-            for pose in self.canonical_poses(k, cells):
-                S = T.copy()
-                S[k] = pose
-                refined.append(self.icp(S, iterations=10, movable=[k], observed=near))
-        if refined:
-            refined = np.stack(refined)
+        poses = [self.canonical_poses(k, cells) for cells in self.start_points(k)]
+        if poses:
+            refined = np.repeat(T[None], sum(len(x) for x in poses), axis=0)
+            refined[:, k] = np.concatenate(poses)
+            refined = self.icp(refined, iterations=10, movable=[k])
             cand = np.concatenate([cand, refined])
             lw = np.concatenate([lw, self._constrained(refined, self.scorer(refined))])
         return cand, lw
@@ -819,7 +783,7 @@ class ParticleFilter:
     def _inject_refined(self, T: np.ndarray, lw: np.ndarray, best: list, movable) -> tuple[np.ndarray, np.ndarray]:
         """ICP the best distinct hypotheses, score them, and put them in place of the worst particles."""
         cands = self._distinct(T, lw, best[0])
-        refined = np.stack([self.icp(c, movable=movable) for c in cands])
+        refined = self.icp(np.stack(cands), movable=movable)
         sc = self._constrained(refined, self.scorer(refined))
         worst = np.argsort(lw)[: len(refined)]
         T, lw = T.copy(), lw.copy()
@@ -863,7 +827,7 @@ class ParticleFilter:
                     sc = self._constrained(cand, self.scorer(cand))
                     self._active[other] = True
                     top = np.argsort(-sc)[:3]
-                    refined = np.stack([self.icp(cand[i], movable=[k], iterations=10) for i in top])
+                    refined = self.icp(cand[top], movable=[k], iterations=10)
                     self._active[other] = step > 0
                     sr = self._constrained(refined, self.scorer(refined))
                     self._active[other] = True
@@ -914,7 +878,7 @@ class ParticleFilter:
         if park:  # no ICP yet: the parked partner's points would pull object k back onto them
             out = cand[int(np.argmax(sc))].copy()
         else:
-            refined = np.stack([self.icp(cand[i], movable=[k], iterations=10) for i in np.argsort(-sc)[:3]])
+            refined = self.icp(cand[np.argsort(-sc)[:3]], movable=[k], iterations=10)
             sr = self._constrained(refined, self.scorer(refined))
             out = refined[int(np.argmax(sr))]
         for j in park:
@@ -972,60 +936,21 @@ class ParticleFilter:
 
     def _refine(self, T: np.ndarray, lw: np.ndarray, best_T: np.ndarray, best_lw: float):
         cands = self._distinct(T, lw, best_T)
-        refined = np.stack([self.icp(c) for c in cands] + cands)
+        refined = np.concatenate([self.icp(np.stack(cands)), np.stack(cands)])
         scores = self._constrained(refined, self.scorer(refined))
         j = int(np.argmax(scores))
         if scores[j] >= best_lw or j < len(cands):
             return refined[j].copy(), float(scores[j])
         return best_T, best_lw
 
-    def icp(self, T: np.ndarray, iterations: int | None = None, movable: Sequence[int] | None = None,
-            observed: np.ndarray | None = None) -> np.ndarray:
-        """Multi-object point-to-plane ICP of a scene T (K, 4, 4) to the observed points above the
-        plane (or to `observed` (n, 3) [m]): each observed point pulls on the nearest visible model
-        point of any object; only the `movable` objects (default all) move."""
+    def icp(self, T: np.ndarray, iterations: int | None = None, movable: Sequence[int] | None = None) -> np.ndarray:
+        """Multi-object point-to-plane ICP (`perception.icp.SceneICP`) of scenes T (B, K, 4, 4) or
+        one scene (K, 4, 4) to the observed points above the plane: each observed point pulls on
+        the nearest camera-facing model point of any object; only the `movable` objects (default
+        all) move. Returns T's shape."""
         p = self.params
-        T = np.array(T, dtype=np.float64)
-        K = len(self.priors)
-        obs = self.fg_points if observed is None else observed
-        centres = T[:, :3, 3]
-        near = np.min(np.linalg.norm(obs[:, None] - centres[None], axis=2) - [q.radius for q in self.priors], axis=1)
-        obs = obs[near < p.icp_max_distance]
-        if len(obs) < 10:
-            return T
-        obs = obs[:: max(1, len(obs) // 3000)]  # a few thousand points pin a pose down
         n_it = p.icp_iterations if iterations is None else iterations
-        for it in range(n_it):
-            dmax = p.icp_max_distance * (0.25 / 1.0) ** (it / max(n_it - 1, 1))
-            pts, nrms, owner = [], [], []
-            for k, prior in enumerate(self.priors):
-                R, t = T[k, :3, :3], T[k, :3, 3]
-                x = prior.points @ R.T + t
-                n = prior.normals @ R.T
-                vis = np.einsum("ij,ij->i", n, x) < 0
-                pts.append(x[vis]), nrms.append(n[vis]), owner.append(np.full(int(vis.sum()), k))
-            X, Nn, O = np.concatenate(pts), np.concatenate(nrms), np.concatenate(owner)
-            if len(X) == 0:
-                break
-            if self.nearest is not None:
-                dist, j = self.nearest(X, obs, dmax)
-            else:
-                dist, j = cKDTree(X).query(obs, k=1, distance_upper_bound=dmax)
-            ok = np.isfinite(dist)
-            for k in range(K) if movable is None else movable:
-                sel = ok & (O[np.minimum(j, len(X) - 1)] == k)
-                if sel.sum() < 12:
-                    continue
-                src, nn, dst = X[j[sel]], Nn[j[sel]], obs[sel]
-                c = T[k, :3, 3]
-                A = np.concatenate([np.cross(src - c, nn), nn], axis=1)
-                b = -np.einsum("ij,ij->i", src - dst, nn)
-                H = A.T @ A + 1e-6 * len(A) * np.eye(6)
-                x = np.linalg.solve(H, A.T @ b)
-                dR = exp_so3(x[:3])[0]
-                T[k, :3, :3] = dR @ T[k, :3, :3]
-                T[k, :3, 3] = c + x[3:]
-        return T
+        return self.scene_icp(T, iterations=n_it, max_distance=p.icp_max_distance, movable=movable)
 
 
 def farthest_points(points: np.ndarray, spacing: float, max_count: int) -> list[int]:

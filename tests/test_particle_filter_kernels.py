@@ -1,4 +1,5 @@
-"""The Warp constraint kernel against the NumPy reference, on random scenes around the truth."""
+"""The Warp constraint kernel against the NumPy reference, on random scenes around the truth; the
+estimator without open3d. (The ICP kernels are tested against their reference in test_icp.py.)"""
 
 import numpy as np
 import pytest
@@ -44,43 +45,6 @@ def test_constraint_kernel_matches_the_numpy_reference(pf, active, staged):
     # float32 on the device against float64: a rounding tie may flip a voxel or a probe, nothing more
     close = np.abs(fast - ref) < 2e-4
     assert close.mean() > 0.98, np.abs(fast - ref).max()
-
-
-def test_nearest_point_kernel_matches_the_kd_tree():
-    from scipy.spatial import cKDTree
-
-    from perception.particle_filter import NearestPoints
-
-    rng = np.random.default_rng(3)
-    nn = NearestPoints("cpu")
-    for n_pts, n_q in ((700, 900), (300, 2000), (1500, 400)):  # buffers grow and are reused
-        pts, q = rng.uniform(-0.05, 0.05, (n_pts, 3)), rng.uniform(-0.06, 0.06, (n_q, 3))
-        d_ref, j_ref = cKDTree(pts).query(q, k=1, distance_upper_bound=0.008)
-        d, j = nn(pts, q, 0.008)
-        found = np.isfinite(d_ref)
-        assert 0.2 < found.mean() < 0.95  # both outcomes occur
-        assert np.mean(j == j_ref) > 0.995 and np.array_equal(j == n_pts, ~np.isfinite(d))
-        assert np.allclose(d[found & (j == j_ref)], d_ref[found & (j == j_ref)], atol=1e-6)
-        assert np.all(np.isinf(d[j == n_pts]))
-
-
-def test_icp_with_the_kernel_correspondences_matches_the_kd_tree_icp(pf):
-    from perception.particle_filter import NearestPoints
-
-    pf, gt = pf
-    rng = np.random.default_rng(2)
-    start = gt.copy()
-    for k in range(len(gt)):
-        start[k, :3, :3] = exp_so3(rng.normal(size=3) * 0.05)[0] @ gt[k, :3, :3]
-        start[k, :3, 3] += rng.normal(size=3) * 0.005
-    ref = pf.icp(start, iterations=10)
-    pf.nearest = NearestPoints("cpu")
-    try:
-        fast = pf.icp(start, iterations=10)
-    finally:
-        pf.nearest = None
-    assert np.abs(ref - start).max() > 1e-3  # ICP moved the objects
-    assert np.abs(fast - ref).max() < 1e-4
 
 
 def test_the_estimator_runs_with_only_numpy_scipy_warp_and_trimesh():
