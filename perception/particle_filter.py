@@ -75,6 +75,8 @@ class FilterParams:
     search_fraction: the share of the iterations spent on the per-object search;
     oversample: proposals drawn per particle when an object's search starts;
     swaps: test exchanging each pair of objects' places once the joint stage has started;
+    beam: distinct partial scenes the per-object search keeps (each with particles / beam of the
+    particles), so that a first object put in the wrong place need not doom the rest;
     exchange: test re-seeding each object at each cluster of points the estimate leaves unexplained
     (the assignment exchange, with the pair swaps).
     """
@@ -103,6 +105,7 @@ class FilterParams:
     oversample: int = 4
     swaps: bool = True
     exchange: bool = True
+    beam: int = 3
     icp_iterations: int = 30
     icp_max_distance: float = 0.02
 
@@ -629,11 +632,17 @@ class ParticleFilter:
         return float(np.exp(lo) / spread)
 
     def _anneal(self, T: np.ndarray, lw: np.ndarray, objects: Sequence[int], n_iter: int, a0: float, a1: float,
-                best: list, progress, done: list, swaps: bool) -> tuple[np.ndarray, np.ndarray]:
+                bests: list, progress, done: list, swaps: bool, fg_ps: Sequence | None = None,
+                ) -> tuple[np.ndarray, np.ndarray]:
         """`n_iter` filter iterations over particles T (P, K, 4, 4), each diffusing one of `objects`
-        in turn, the schedule running from fraction a0 to a1 of the whole; `best` = [T, lw]."""
+        in turn, the schedule running from fraction a0 to a1 of the whole. The particles form
+        len(bests) contiguous populations (`_groups`), each resampled on its own with its own
+        best = [T, lw] (elitism) and proposal weights fg_ps[g] (default: the current ones): the
+        hypotheses of a beam search evolve side by side in one batch."""
         p, rng = self.params, self.rng
         P = len(T)
+        groups = _groups(P, len(bests))
+        fg_ps = [self._fg_p] * len(bests) if fg_ps is None else fg_ps
         for it in range(n_iter):
             a = a0 + (a1 - a0) * it / max(n_iter - 1, 1)
             sig_t = p.sigma_t0 * (p.sigma_t1 / p.sigma_t0) ** a
@@ -643,8 +652,11 @@ class ParticleFilter:
             Tn[:, k, :3, :3] = exp_so3(rng.normal(size=(P, 3)) * sig_r) @ T[:, k, :3, :3]
             Tn[:, k, :3, 3] += rng.normal(size=(P, 3)) * sig_t
             fresh = rng.random(P) < p.reseed * max(0.0, 1.0 - 2 * a)
-            if np.any(fresh):
-                Tn[fresh, k] = self.propose(k, int(fresh.sum()))
+            for g, sl in enumerate(groups):
+                f = np.nonzero(fresh[sl])[0] + sl.start
+                if len(f):
+                    self._fg_p = fg_ps[g]
+                    Tn[f, k] = self.propose(k, len(f))
             if swaps and len(objects) > 1:  # exchange two objects' positions
                 sw = np.nonzero(rng.random(P) < p.reseed * max(0.0, 1.0 - 2 * a))[0]
                 if len(sw):
@@ -652,24 +664,58 @@ class ParticleFilter:
                     tk = Tn[sw, k, :3, 3].copy()
                     Tn[sw, k, :3, 3] = Tn[sw, j, :3, 3]
                     Tn[sw, j, :3, 3] = tk
-            Tn[0] = best[0]  # elitism: the best scene so far survives unchanged
+            for g, sl in enumerate(groups):
+                Tn[sl.start] = bests[g][0]  # elitism: each population's best scene survives unchanged
             lwn = self._constrained(Tn, self.scorer(Tn))
-            i = int(np.argmax(lwn))
-            if lwn[i] > best[1]:
-                best[0], best[1] = Tn[i].copy(), float(lwn[i])
             target = p.ess_start * (p.ess_end / p.ess_start) ** a
-            w = normalized_weights(self._lambda(lwn, target) * lwn)
-            idx = systematic_resample(w, rng)
+            idx = np.empty(P, dtype=np.int64)
+            for g, sl in enumerate(groups):
+                i = sl.start + int(np.argmax(lwn[sl]))
+                if lwn[i] > bests[g][1]:
+                    bests[g][0], bests[g][1] = Tn[i].copy(), float(lwn[i])
+                w = normalized_weights(self._lambda(lwn[sl], target) * lwn[sl])
+                idx[sl] = sl.start + systematic_resample(w, rng)
             T, lw = Tn[idx], lwn[idx]
-            done.append(best[1])
+            done.append(max(b[1] for b in bests))
             if progress is not None:
-                progress(len(done), p.iterations, best[1])
+                progress(len(done), p.iterations, done[-1])
         return T, lw
 
+    def _beam_select(self, cand: np.ndarray, lw: np.ndarray, parent: np.ndarray, objects: Sequence[int],
+                     sizes: Sequence[int]) -> tuple[list, np.ndarray, np.ndarray, list]:
+        """The len(sizes) best distinct scenes among candidates (M, K, 4, 4) with log-likelihoods
+        (M,) (distinct: some of `objects` 2 cm or more apart) and, per chosen scene, a population of
+        sizes[g] candidates resampled from those within 2 cm of it (it first). Returns bests
+        [[T, lw], ...], the populations' particles and scores stacked, and the chosen candidates'
+        parents."""
+        pos = cand[:, list(objects)][:, :, :3, 3]  # (M, n, 3)
+        chosen: list[int] = []
+        for i in np.argsort(-lw):
+            if not np.isfinite(lw[i]) or len(chosen) == len(sizes):
+                break
+            if all(np.max(np.linalg.norm(pos[i] - pos[c], axis=1)) > 0.02 for c in chosen):
+                chosen.append(int(i))
+        if not chosen:
+            chosen = [int(np.argmax(lw))]
+        sizes = list(sizes)
+        if len(chosen) < len(sizes):  # fewer distinct hypotheses than populations: merge the sizes
+            sizes = [sum(sizes[g::len(chosen)]) for g in range(len(chosen))]
+        bests, Ts, lws = [], [], []
+        for c, n in zip(chosen, sizes):
+            near = np.nonzero(np.max(np.linalg.norm(pos - pos[c], axis=2), axis=1) <= 0.02)[0]
+            idx = near[systematic_resample(normalized_weights(self._lambda(lw[near], self.params.ess_start) * lw[near]),
+                                           self.rng, n)]
+            idx[0] = c
+            bests.append([cand[c].copy(), float(lw[c])])
+            Ts.append(cand[idx])
+            lws.append(lw[idx])
+        return bests, np.concatenate(Ts), np.concatenate(lws), [int(parent[c]) for c in chosen]
+
     def run(self, progress: Progress | None = None) -> FilterResult:
-        """Per-object annealed search (each object in turn, the ones before it at their best pose,
-        the ones after it hidden), then the joint filter over all objects, then ICP refinement.
-        The first `search_fraction` of the iterations go to the per-object stage."""
+        """Per-object beam search (each object in turn, the ones before it placed, the ones after
+        it hidden; `beam` distinct partial scenes kept, each with its own population), then the
+        joint filter over all objects, then ICP refinement. The first `search_fraction` of the
+        iterations go to the per-object stage."""
         t0 = time.perf_counter()
         p = self.params
         P, K, N = p.particles, len(self.names), p.iterations
@@ -684,19 +730,25 @@ class ParticleFilter:
             self._active = [False] * K
             # largest first: a small object placed first fits inside a large one's points
             order = sorted(range(K), key=lambda j: -self.priors[j].radius)
+            bests = [best]
+            beam = max(1, min(p.beam, P // 8))
             for step, k in enumerate(order):
                 placed = order[:step]
-                T[:, placed] = best[0][None, placed]
                 self._active[k] = True
-                self._explain_away(best[0], placed)
-                # importance sampling: oversample the proposal, keep P by weight
-                cand, lwc = self._multistart(k, T[0])
-                i = int(np.argmax(lwc))
-                best = [cand[i].copy(), float(lwc[i])]
-                idx = systematic_resample(normalized_weights(self._lambda(lwc, p.ess_start) * lwc), self.rng, P)
-                T, lw = cand[idx], lwc[idx]
-                T, lw = self._anneal(T, lw, [k], per[step], 0.0, 0.6, best, progress, trace, False)
-                T, lw = self._inject_refined(T, lw, best, [k])
+                cands, lws, parents, fg_ps = [], [], [], []
+                for g, b in enumerate(bests):  # every kept partial scene proposes object k
+                    self._explain_away(b[0], placed)
+                    fg_ps.append(self._fg_p)
+                    c, l = self._multistart(k, b[0], p.oversample * P // len(bests))
+                    cands.append(c), lws.append(l), parents.append(np.full(len(l), g))
+                bests, T, lw, src = self._beam_select(np.concatenate(cands), np.concatenate(lws),
+                                                      np.concatenate(parents), placed + [k],
+                                                      [sl_.stop - sl_.start for sl_ in _groups(P, beam)])
+                fg_ps = [fg_ps[g] for g in src]
+                T, lw = self._anneal(T, lw, [k], per[step], 0.0, 0.6, bests, progress, trace, False, fg_ps)
+                for g, sl in enumerate(_groups(P, len(bests))):
+                    T[sl], lw[sl] = self._inject_refined(T[sl], lw[sl], bests[g], [k])
+            best = max(bests, key=lambda b: b[1])
         else:
             T = self.initial_particles()
         self._fg_p = None
@@ -712,7 +764,7 @@ class ParticleFilter:
         for c in range(chunks):
             n_c = n_joint // chunks + (1 if c < n_joint % chunks else 0)
             ca, cb = a0 + (1 - a0) * c / chunks, a0 + (1 - a0) * (c + 1) / chunks
-            T, lw = self._anneal(T, lw, list(range(K)), n_c, ca, cb, best, progress, trace, True)
+            T, lw = self._anneal(T, lw, list(range(K)), n_c, ca, cb, [best], progress, trace, True)
             T, lw = self._inject_refined(T, lw, best, None)
             if p.swaps and K > 1 and c in (0, chunks - 1):
                 self._try_swaps(best)
@@ -760,15 +812,15 @@ class ParticleFilter:
         T[:, :3, 3] = centre - (self.plane.height(centre[None])[0] - base + low)[:, None] * nrm
         return T
 
-    def _multistart(self, k: int, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _multistart(self, k: int, T: np.ndarray, n_draws: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Candidates (M, K, 4, 4) for object k in scene T (K, 4, 4) and their log-likelihoods (M,):
-        the oversampled initial proposal, plus canonical poses (`canonical_poses`) at each of the
+        `n_draws` (default oversample x particles) from the initial proposal, plus canonical poses (`canonical_poses`) at each of the
         distinct `start_points`, each ICP-refined (object k only).
         Rough draws score alike wherever they land; only fitted poses tell a mug's place from a
         box's, so every place competes on locally fitted poses and the greedy per-object search
         does not settle in the first basin its particles find."""
         p = self.params
-        cand = np.repeat(T[None], p.oversample * p.particles, axis=0)
+        cand = np.repeat(T[None], p.oversample * p.particles if n_draws is None else n_draws, axis=0)
         cand[:, k] = self.propose(k, len(cand))
         lw = self._constrained(cand, self.scorer(cand))
         poses = [self.canonical_poses(k, cells) for cells in self.start_points(k)]
@@ -951,6 +1003,12 @@ class ParticleFilter:
         p = self.params
         n_it = p.icp_iterations if iterations is None else iterations
         return self.scene_icp(T, iterations=n_it, max_distance=p.icp_max_distance, movable=movable)
+
+
+def _groups(n: int, g: int) -> list[slice]:
+    """`g` contiguous slices splitting range(n) into near-equal parts (the first ones larger)."""
+    ends = np.cumsum([n // g + (1 if i < n % g else 0) for i in range(g)])
+    return [slice(int(e - (n // g + (1 if i < n % g else 0))), int(e)) for i, e in enumerate(ends)]
 
 
 def farthest_points(points: np.ndarray, spacing: float, max_count: int) -> list[int]:
