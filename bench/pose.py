@@ -128,6 +128,10 @@ def main(argv: list[str] | None = None) -> int:
                 errs = " ".join(f"{n}={e:.1f}" for n, e in r["add_s_mm"].items())
                 print(f"{label:40s} P={P:4d} N={N:4d} seed={seed} {r['seconds']:7.2f} s  ADD-S [mm] {errs}"
                       f"  {'OK' if r['all_below_1cm'] else 'MISS'}", flush=True)
+                if os.environ.get("OUT"):  # after every run: a cut-off run keeps what it measured
+                    Path(os.environ["OUT"]).mkdir(parents=True, exist_ok=True)
+                    (Path(os.environ["OUT"]) / "pose_runs.json").write_text(
+                        json.dumps({"machine": machine, "device": args.device, "results": results}, indent=2))
     summary = {}
     for P, N in configs:
         rs = [r for r in results if (r["particles"], r["iterations"]) == (P, N)]
