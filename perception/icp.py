@@ -6,10 +6,11 @@ over the iterations); each movable object with at least 12 correspondences then 
 linearised point-to-plane step about its own centre. This is `ParticleFilter.icp`'s scheme, with
 the scenes of a batch processed together:
 
-- on "cuda:N" (backend "warp"), four kernel launches per iteration for the whole batch
-  (`perception.kernels.icp_transform`, `icp_nearest` (brute force over the samples of the objects
-  whose bounding spheres come that near), `icp_normal_equations`, `icp_solve_update` (a float64
-  Cholesky solve and the pose update on the device)), so the loop never waits for the host; on CUDA the whole loop is captured in a CUDA
+- on "cuda:N" (backend "warp"), five kernel launches per iteration for the whole batch
+  (`perception.kernels.icp_transform`, `fill_uint64` (clears the correspondence keys),
+  `icp_nearest` (brute force, `nearest_lanes` threads per observed point, over the samples of the
+  objects whose bounding spheres come that near), `icp_normal_equations`, `icp_solve_update` (a
+  float64 Cholesky solve and the pose update on the device)), so the loop never waits for the host; on CUDA the whole loop is captured in a CUDA
   graph per (batch size, iterations, max_distance) and costs one launch;
 - on "cpu" (backend "kdtree"), SciPy KD-trees per scene (the brute force is slow on a CPU) and
   NumPy for everything else, batched over scenes and objects.
@@ -126,13 +127,15 @@ class SceneICP:
     observed (N, 3): the camera-frame points above the support [m], strided once to at most
     `max_points`; device: "cpu" or "cuda[:N]"; backend: "warp" (kernels, the default on CUDA) or
     "kdtree" (SciPy, the default on the CPU); lanes: threads per (scene, object) summing the normal
-    equations (default 128 on CUDA, 1 on the CPU); use_graph: capture the loop in a CUDA graph
+    equations (default 128 on CUDA, 1 on the CPU); nearest_lanes: threads per (scene, observed
+    point) searching its nearest sample (default 16 on CUDA, 1 on the CPU); use_graph: capture the loop in a CUDA graph
     (CUDA only). Device buffers are allocated here and grown to the largest batch seen.
     """
 
     def __init__(self, points: Sequence[np.ndarray], normals: Sequence[np.ndarray], radii: Sequence[float],
                  observed: np.ndarray, device: str = "cpu", *, backend: str | None = None,
-                 max_points: int = 4000, lanes: int | None = None, use_graph: bool = True) -> None:
+                 max_points: int = 4000, lanes: int | None = None, nearest_lanes: int | None = None,
+                 use_graph: bool = True) -> None:
         if not (len(points) == len(normals) == len(radii)) or len(points) == 0:
             raise ValueError("points, normals and radii need one entry per object (at least one)")
         self.K = len(points)
@@ -153,7 +156,7 @@ class SceneICP:
             raise UnknownChoiceError(choices_message("ICP backend", backend, BACKENDS))
         self.backend = backend
         if backend == "warp":
-            self._init_warp(lanes, use_graph)
+            self._init_warp(lanes, nearest_lanes, use_graph)
 
     # -- public --
 
@@ -231,12 +234,13 @@ class SceneICP:
 
     # -- the Warp backend (CUDA; also runs on the CPU) --
 
-    def _init_warp(self, lanes: int | None, use_graph: bool) -> None:
+    def _init_warp(self, lanes: int | None, nearest_lanes: int | None, use_graph: bool) -> None:
         import warp as wp
 
         self.wp = wp
         self.device = dev = wp.get_device(self.device_name)
         self.lanes = int(lanes or (128 if dev.is_cuda else 1))
+        self.nearest_lanes = int(nearest_lanes or (16 if dev.is_cuda else 1))
         self.use_graph = bool(use_graph and dev.is_cuda)
         self._pts = wp.array(self._P.astype(np.float32), dtype=wp.vec3, device=dev)
         self._nrm = wp.array(self._Nrm.astype(np.float32), dtype=wp.vec3, device=dev)
@@ -259,7 +263,7 @@ class SceneICP:
         self._x = wp.zeros((B, S), dtype=wp.vec3, device=dev)
         self._n = wp.zeros((B, S), dtype=wp.vec3, device=dev)
         self._keep = wp.zeros((B, N), dtype=wp.int32, device=dev)
-        self._corr = wp.zeros((B, N), dtype=wp.int32, device=dev)
+        self._key = wp.zeros((B, N), dtype=wp.uint64, device=dev)
         self._H = wp.zeros((B, K), dtype=wp.spatial_matrixd, device=dev)
         self._g = wp.zeros((B, K), dtype=wp.spatial_vectord, device=dev)
         self._count = wp.zeros((B, K), dtype=wp.int32, device=dev)
@@ -270,7 +274,7 @@ class SceneICP:
             self._R_host, self._t_host = self._R, self._t
 
     def _launch(self, B: int, n_it: int, max_distance: float) -> None:
-        """The whole loop for the first B scenes: 3 clears and 1 launch, then 4 launches per iteration."""
+        """The whole loop for the first B scenes: 3 clears and 1 launch, then 5 launches per iteration."""
         from perception import kernels
 
         wp, dev = self.wp, self.device
@@ -283,11 +287,13 @@ class SceneICP:
         for dmax in _schedule(n_it, max_distance):
             wp.launch(kernels.icp_transform, dim=(B, S), inputs=[self._pts, self._nrm, self._own, self._R, self._t],
                       outputs=[self._x, self._n], device=dev)
-            wp.launch(kernels.icp_nearest, dim=(B, N),
-                      inputs=[self._obs, self._keep, self._x, self._starts, self._t, self._rad, float(dmax)],
-                      outputs=[self._corr], device=dev)
+            wp.launch(kernels.fill_uint64, dim=(B, N), inputs=[kernels.ICP_NO_MATCH], outputs=[self._key], device=dev)
+            wp.launch(kernels.icp_nearest, dim=(B, N, self.nearest_lanes),
+                      inputs=[self._obs, self._keep, self._x, self._starts, self._t, self._rad, float(dmax),
+                              self.nearest_lanes],
+                      outputs=[self._key], device=dev)
             wp.launch(kernels.icp_normal_equations, dim=(B, K, self.lanes),
-                      inputs=[self._obs, self._corr, self._x, self._n, self._own, self._t, self.lanes],
+                      inputs=[self._obs, self._key, self._x, self._n, self._own, self._t, self.lanes],
                       outputs=[self._H, self._g, self._count], device=dev)
             wp.launch(kernels.icp_solve_update, dim=(B, K), inputs=[self._movable, MIN_ROWS],
                       outputs=[self._H, self._g, self._count, self._R, self._t], device=dev)

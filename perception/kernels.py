@@ -747,6 +747,9 @@ def icp_transform(
     n_out[b, s] = n
 
 
+ICP_NO_MATCH = wp.constant(wp.uint64(0xFFFFFFFFFFFFFFFF))  # a correspondence key meaning "none"
+
+
 @wp.kernel
 def icp_nearest(
     observed: wp.array(dtype=wp.vec3),
@@ -756,33 +759,48 @@ def icp_nearest(
     t: wp.array2d(dtype=wp.vec3d),
     radius: wp.array(dtype=float),
     max_dist: float,
-    corr: wp.array2d(dtype=wp.int32),
+    lanes: int,
+    key: wp.array2d(dtype=wp.uint64),
 ):
-    """Per (scene b, observed point i): the index of the nearest camera-frame sample x[b, :]
-    (lowest index on a tie) closer than max_dist [m], or -1 (none, or i not kept). Brute force
-    over the samples of each object k (sample_start[k]..sample_start[k + 1]) whose bounding
-    sphere (t[b, k], radius[k]) comes within max_dist (+ 0.1 mm) of the point: on a GPU cheaper
-    than building any search structure, and exact (no sample of a skipped object is that near)."""
-    b, i = wp.tid()
+    """Per (scene b, observed point i, lane): the nearest camera-frame sample x[b, s] closer than
+    max_dist [m] among s = start + lane, start + lane + lanes, ... of each object k (samples
+    sample_start[k]..sample_start[k + 1]) whose bounding sphere (t[b, k], radius[k]) comes within
+    max_dist (+ 0.1 mm) of the point (exact: no sample of a skipped object is that near), folded
+    into key[b, i] (ICP_NO_MATCH before) by a 64-bit atomic min of (d^2 / max_dist^2 in 2^-32
+    steps) << 32 | s, so the nearest wins and the lowest index on a tie. Brute force, split over
+    `lanes` threads per point: on a GPU cheaper than building any search structure."""
+    b, i, lane = wp.tid()
+    if keep[b, i] == 0:
+        return
+    q = observed[i]
+    max_d2 = max_dist * max_dist
+    best = max_d2
     arg = int(-1)
-    if keep[b, i] != 0:
-        q = observed[i]
-        best = max_dist * max_dist
-        for k in range(t.shape[1]):
-            if wp.length(q - wp.vec3(t[b, k])) < radius[k] + max_dist + 1.0e-4:
-                for s in range(sample_start[k], sample_start[k + 1]):
-                    d = x[b, s] - q
-                    d2 = wp.dot(d, d)
-                    if d2 < best:
-                        best = d2
-                        arg = s
-    corr[b, i] = arg
+    for k in range(t.shape[1]):
+        if wp.length(q - wp.vec3(t[b, k])) < radius[k] + max_dist + 1.0e-4:
+            for s in range(sample_start[k] + lane, sample_start[k + 1], lanes):
+                d = x[b, s] - q
+                d2 = wp.dot(d, d)
+                if d2 < best:
+                    best = d2
+                    arg = s
+    if arg >= 0:
+        level = wp.uint64(wp.min(best / max_d2, 1.0) * 4294967295.0)
+        wp.atomic_min(key, b, i, (level << wp.uint64(32)) | wp.uint64(arg))
+
+
+@wp.func
+def icp_match(k: wp.uint64) -> int:
+    """The sample index of a correspondence key, -1 for ICP_NO_MATCH."""
+    if k == ICP_NO_MATCH:
+        return -1
+    return int(k & wp.uint64(0xFFFFFFFF))
 
 
 @wp.kernel
 def icp_normal_equations(
     observed: wp.array(dtype=wp.vec3),
-    corr: wp.array2d(dtype=wp.int32),
+    key: wp.array2d(dtype=wp.uint64),
     x: wp.array2d(dtype=wp.vec3),
     n: wp.array2d(dtype=wp.vec3),
     owner: wp.array(dtype=wp.int32),
@@ -793,16 +811,17 @@ def icp_normal_equations(
     count: wp.array2d(dtype=wp.int32),
 ):
     """Per (scene b, object k, lane): the point-to-plane normal equations of the correspondences
-    i = lane, lane + lanes, ... owned by k, rows a = [(src - c) x n, n], rhs -(src - dst) . n,
-    c = t[b, k] (the lever arm centred at the object, so float64 sums of modest terms), summed in
-    registers and added once per lane to H[b, k] += a a^T, g[b, k] += a rhs, count[b, k] += rows."""
+    (icp_nearest's keys) i = lane, lane + lanes, ... owned by k, rows a = [(src - c) x n, n], rhs
+    -(src - dst) . n, c = t[b, k] (the lever arm centred at the object, so float64 sums of modest
+    terms), summed in registers and added once per lane to H[b, k] += a a^T, g[b, k] += a rhs,
+    count[b, k] += rows."""
     b, k, lane = wp.tid()
     c = t[b, k]
     Hl = wp.spatial_matrixd()
     gl = wp.spatial_vectord()
     m = int(0)
     for i in range(lane, observed.shape[0], lanes):
-        j = corr[b, i]
+        j = icp_match(key[b, i])
         if j >= 0:
             if owner[j] == k:
                 src = wp.vec3d(x[b, j])

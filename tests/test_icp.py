@@ -85,6 +85,15 @@ def test_matches_reference(small, backend):
     np.testing.assert_allclose(R @ np.swapaxes(R, -1, -2), np.broadcast_to(np.eye(3), R.shape), atol=1e-9)
 
 
+def test_split_lanes_match_reference(small):
+    """Several threads per observed point (atomic-min keys) and per (scene, object) sum (atomic
+    adds), as on a GPU, give the reference's answer too."""
+    pts, nrm, radii, obs, T, T0, ref = small
+    out = SceneICP(pts, nrm, radii, obs, device="cpu", backend="warp", lanes=3, nearest_lanes=4)(T0, iterations=10)
+    dt, dr = _errors(out, ref)
+    assert dt.max() < 5e-4 and np.degrees(dr.max()) < 0.3
+
+
 def test_single_scene_shape(small):
     pts, nrm, radii, obs, T, T0, ref = small
     icp = SceneICP(pts, nrm, radii, obs, device="cpu", backend="warp")
