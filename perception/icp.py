@@ -10,14 +10,18 @@ the scenes of a batch processed together:
   (`perception.kernels.icp_transform`, `fill_uint64` (clears the correspondence keys),
   `icp_nearest` (brute force, `nearest_lanes` threads per observed point, over the samples of the
   objects whose bounding spheres come that near), `icp_normal_equations`, `icp_solve_update` (a
-  float64 Cholesky solve and the pose update on the device)), so the loop never waits for the host; on CUDA the whole loop is captured in a CUDA
-  graph per (batch size, iterations, max_distance) and costs one launch;
+  float64 Cholesky solve and the pose update on the device)), so the loop never waits for the
+  host; on CUDA the whole loop is captured in a CUDA graph per (batch size, iterations,
+  max_distance) and costs one launch;
 - on "cpu" (backend "kdtree"), SciPy KD-trees per scene (the brute force is slow on a CPU) and
   NumPy for everything else, batched over scenes and objects.
 
-Deviation from `ParticleFilter.icp`: the observed points are subsampled once, at construction,
+Deviations from the former `ParticleFilter.icp`: the observed points are subsampled once, at construction,
 by a stride to at most `max_points` (default 4000), instead of per call to ~3000 of the points
-kept near that call's objects. `icp_reference` (a slow per-scene loop, brute-force NumPy) is the
+kept near that call's objects; the "< 10 kept points: unchanged" rule needs no code of its own
+(a kept point is one within max_distance of an object's bounding sphere, which every point within
+the correspondence distance of a sample is, so fewer than 10 kept points can never give an object
+its 12 rows). `icp_reference` (a slow per-scene loop, brute-force NumPy) is the
 definition both backends are tested against.
 """
 
