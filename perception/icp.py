@@ -16,13 +16,13 @@ the scenes of a batch processed together:
 - on "cpu" (backend "kdtree"), SciPy KD-trees per scene (the brute force is slow on a CPU) and
   NumPy for everything else, batched over scenes and objects.
 
-Deviations from the former `ParticleFilter.icp`: the observed points are subsampled once, at construction,
-by a stride to at most `max_points` (default 4000), instead of per call to ~3000 of the points
-kept near that call's objects; the "< 10 kept points: unchanged" rule needs no code of its own
-(a kept point is one within max_distance of an object's bounding sphere, which every point within
-the correspondence distance of a sample is, so fewer than 10 kept points can never give an object
-its 12 rows). `icp_reference` (a slow per-scene loop, brute-force NumPy) is the
-definition both backends are tested against.
+Deviations from the former `ParticleFilter.icp`: the observed points are subsampled once, at
+construction, by a stride to at most `max_points` (default 4000), instead of per call to ~3000 of
+the points kept near that call's objects. The "fewer than 10 kept points: unchanged" rule holds
+by construction (every point within the correspondence distance of a sample is within
+max_distance of that object's bounding sphere, i.e. kept, so fewer than 10 kept points never give
+an object its 12 rows): the kept mask only saves work. `icp_reference` (a slow per-scene loop,
+brute-force NumPy) is the definition both backends are tested against.
 """
 
 from __future__ import annotations
