@@ -49,7 +49,7 @@ from domain.errors import ObservationError, PerceptionError
 from domain.types import CameraIntrinsics, ObjectEstimate, Pose, SceneEstimate
 from perception.frames import Frame
 from perception.plugin import PoseEstimator, Progress
-from perception.resampling import effective_sample_size, normalized_weights, systematic_resample
+from perception.resampling import normalized_weights, systematic_resample
 from perception.support import SupportPlane, depth_points, fit_support_plane
 
 Scorer = Callable[[np.ndarray], np.ndarray]
@@ -172,11 +172,27 @@ def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 class ShapePrior:
     """What the filter needs of one model beyond rendering: surface samples with normals, hull
-    vertices (exact lowest point), box-face axes (resting orientations), a signed-distance grid."""
+    vertices (exact lowest point), box-face axes (resting orientations), a signed-distance grid.
 
-    def __init__(self, mesh, rng: np.random.Generator, n_samples: int = 1500, sdf_cells: int = 24) -> None:
+    A function of the mesh alone (its samples are seeded by the mesh's content), so `of` can keep
+    one per model for every frame that shows it."""
+
+    _cache: dict = {}
+
+    @classmethod
+    def of(cls, mesh) -> "ShapePrior":
+        """The prior of `mesh`, built once per process and mesh content (at most 64 kept)."""
+        key = _mesh_key(mesh)
+        if key not in cls._cache:
+            if len(cls._cache) >= 64:
+                cls._cache.pop(next(iter(cls._cache)))
+            cls._cache[key] = cls(mesh)
+        return cls._cache[key]
+
+    def __init__(self, mesh, rng: np.random.Generator | None = None, n_samples: int = 1500, sdf_cells: int = 24) -> None:
         import trimesh
 
+        rng = np.random.default_rng(int(_mesh_key(mesh)[:12], 16)) if rng is None else rng
         pts, face = trimesh.sample.sample_surface(mesh, n_samples, seed=int(rng.integers(2**31)))
         self.points = np.asarray(pts, dtype=np.float64)
         self.normals = np.asarray(mesh.face_normals[face], dtype=np.float64)
@@ -209,6 +225,15 @@ class ShapePrior:
         idx = np.clip(idx, 0, shape - 1)
         d = self.sdf[idx[..., 0], idx[..., 1], idx[..., 2]]
         return np.where(inside, d, self.sdf_pitch)
+
+
+def _mesh_key(mesh) -> str:
+    """A hex digest of a mesh's vertices and faces."""
+    import hashlib
+
+    h = hashlib.sha1(np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes())
+    return h.hexdigest()
 
 
 # --- constraints on the device -----------------------------------------------------------------
@@ -398,7 +423,7 @@ class ParticleFilter:
         self.rng = rng
         self.frame = frame
         self.plane = plane if plane is not None else fit_support_plane(frame.depth, frame.intrinsics, rng)
-        self.priors = [ShapePrior(meshes[n], rng) for n in self.names]
+        self.priors = [ShapePrior.of(meshes[n]) for n in self.names]
         self._foreground()
         if scorer is None:
             from perception.models import ModelLibrary
@@ -617,18 +642,29 @@ class ParticleFilter:
         return T
 
     def _lambda(self, lw: np.ndarray, target: float) -> float:
-        """The annealed lambda_r: the largest scale (bisection in log space) with ESS >= target."""
+        """The annealed lambda_r: the largest scale with ESS >= target (a fraction of the
+        particles), searched in log space on three nested 17-point grids (all ESS of a grid in one
+        NumPy expression; 1/256 of the log range apart in the end)."""
         finite = np.isfinite(lw)
         if finite.sum() < 2:
             return 1.0
-        spread = lw[finite].max() - lw[finite].min()
+        x = lw[finite] - lw[finite].max()
+        spread = -x.min()
         if spread <= 0:
             return 1.0
+        x = x / spread
         lo, hi = -8.0, 8.0
-        for _ in range(30):
-            mid = 0.5 * (lo + hi)
-            ess = effective_sample_size(normalized_weights(lw * np.exp(mid) / spread)) / len(lw)
-            lo, hi = (mid, hi) if ess >= target else (lo, mid)
+        for _ in range(3):
+            grid = np.linspace(lo, hi, 17)
+            z = np.exp(np.exp(grid)[:, None] * x[None])  # (17, n) unnormalised weights
+            ok = z.sum(axis=1) ** 2 / np.sum(z * z, axis=1) >= target * len(lw)
+            if not ok[0]:
+                break
+            j = int(np.nonzero(ok)[0].max())
+            if j == len(grid) - 1:
+                lo = hi
+                break
+            lo, hi = grid[j], grid[j + 1]
         return float(np.exp(lo) / spread)
 
     def _anneal(self, T: np.ndarray, lw: np.ndarray, objects: Sequence[int], n_iter: int, a0: float, a1: float,

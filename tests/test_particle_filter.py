@@ -226,3 +226,30 @@ def test_multistart_fits_an_object_at_its_own_points(scene):
     assert np.all(cand[:, 1] == gt[1])  # the placed object does not move
     best = cand[int(np.argmax(lw))]
     assert add_s(best[0], gt[0], model_points(meshes[names[0]])) < 0.015
+
+
+def test_annealed_lambda_leaves_the_target_effective_sample_size(scene):
+    """lambda_r against the definition: the ESS at lambda is >= the target, at 1 % more it is not
+    (or lambda is at the top of its range); -inf scores carry no weight."""
+    from perception.resampling import effective_sample_size, normalized_weights
+
+    f, names, meshes = scene
+    pf = ParticleFilter(meshes, names, f, np.random.default_rng(0), FilterParams(particles=4, iterations=1),
+                        scorer=lambda T: np.zeros(len(T)))
+    rng = np.random.default_rng(3)
+    for target in (0.5, 0.2, 0.1):
+        lw = rng.normal(size=300) * rng.uniform(1, 500)
+        lw[rng.random(300) < 0.2] = -np.inf
+        lam = pf._lambda(lw, target)
+        assert effective_sample_size(normalized_weights(lam * lw)) >= target * len(lw) - 1e-9
+        assert effective_sample_size(normalized_weights(1.01 * lam * lw)) < target * len(lw)
+    assert pf._lambda(np.full(10, -np.inf), 0.5) == 1.0 and pf._lambda(np.zeros(10), 0.5) == 1.0
+
+
+def test_shape_priors_are_a_function_of_the_mesh_and_kept_per_model():
+    box = trimesh.creation.box((0.1, 0.06, 0.04))
+    a, b = ShapePrior.of(box), ShapePrior.of(trimesh.creation.box((0.1, 0.06, 0.04)))
+    assert a is b  # same content: built once
+    fresh = ShapePrior(box)
+    assert np.array_equal(fresh.points, a.points) and np.array_equal(fresh.probe, a.probe)
+    assert ShapePrior.of(trimesh.creation.box((0.1, 0.06, 0.05))) is not a
