@@ -807,6 +807,10 @@ class ParticleFilter:
                 T[np.argmin(lw)], lw[np.argmin(lw)] = best[0], best[1]
             if p.exchange and c in (0, chunks - 1):
                 self._try_exchange(best)
+                if K > 1:
+                    self._try_replace(best)
+                    if c == chunks - 1:
+                        self._try_replace(best, pairs=True)
                 T[np.argmin(lw)], lw[np.argmin(lw)] = best[0], best[1]
         best_T, best_lw = best
         weights = normalized_weights(self._lambda(lw, p.ess_end) * lw)
@@ -830,10 +834,11 @@ class ParticleFilter:
         return [c for c in out if len(c) >= 5]
 
     def canonical_poses(self, k: int, cells: np.ndarray, yaws: int = 2) -> np.ndarray:
-        """Poses (6 * yaws, 4, 4) of object k over the observed `cells` (n, 3) [m]: each box face
-        down at `yaws` turns about the plane normal (a random offset), centred behind the cells'
-        centroid (half the radius along the viewing ray) and resting on the plane, or on whatever
-        lies under it if the cells rise higher than the object does in that orientation."""
+        """Poses (n, 4, 4) of object k over the observed `cells` (m, 3) [m]: each box face down at
+        `yaws` turns about the plane normal (a random offset), centred behind the cells' centroid
+        (half the radius along the viewing ray) and resting on the plane (6 * yaws poses), plus,
+        for each orientation in which the cells rise higher than the object does, one with its top
+        at the cells' top (on whatever lies under it: the upper or the lower object of a stack)."""
         prior, nrm = self.priors[k], self.plane.normal
         c = cells.mean(axis=0)
         centre = c + c / np.linalg.norm(c) * 0.5 * prior.radius
@@ -842,7 +847,9 @@ class ParticleFilter:
         R = np.einsum("yij,fjk->yfik", exp_so3(nrm[None] * yaw[:, None]), self._face_down(k)).reshape(-1, 3, 3)
         up = np.einsum("nij,hj->nhi", R, prior.hull) @ nrm  # hull heights above the centre
         low, extent = up.min(axis=1), up.max(axis=1) - up.min(axis=1)
-        base = np.where(top > extent + 0.015, top - extent, 0.0)
+        stacked = top > extent + 0.015
+        R, low = np.concatenate([R, R[stacked]]), np.concatenate([low, low[stacked]])
+        base = np.concatenate([np.zeros(len(stacked)), top - extent[stacked]])
         T = np.tile(np.eye(4), (len(R), 1, 1))
         T[:, :3, :3] = R
         T[:, :3, 3] = centre - (self.plane.height(centre[None])[0] - base + low)[:, None] * nrm
@@ -998,6 +1005,36 @@ class ParticleFilter:
         for k in range(K):  # the clusters left unexplained once the pairs are settled
             for cells in self.unexplained_clusters(best[0]):
                 self._try_move(best, [(k, cells, [])])
+
+    def _try_replace(self, best: list, pairs: bool = False) -> None:
+        """Leave-one-out (and, with `pairs`, leave-two-out): each object (each pair of neighbours,
+        bounding spheres overlapping) taken out and searched afresh by the multi-start
+        (`_multistart`) over the points the others leave unexplained, the others in place (a pair
+        in both orders); then joint ICP; kept where the whole scene scores better. Undoes what the
+        greedy per-object stage explained away wrongly: a flat box lifted to the top of what is
+        stacked on it cannot come down alone while its partner sits where it was, nor the partner
+        move alone; and placing the upper one first leaves the lower one's rim to explain."""
+        K = len(self.priors)
+        by_size = sorted(range(K), key=lambda j: -self.priors[j].radius)
+        groups = [[k] for k in by_size]
+        if pairs:
+            c = best[0][:, :3, 3]
+            groups = [g for i, a in enumerate(by_size) for b in by_size[i + 1:]
+                      if np.linalg.norm(c[a] - c[b]) < self.priors[a].radius + self.priors[b].radius
+                      for g in ([a, b], [b, a])]
+        for group in groups:
+            T = best[0].copy()
+            T[group, 0, 3] += 50.0  # out of view while the points the others explain are found
+            for n, k in enumerate(group):
+                self._explain_away(T, [j for j in range(K) if j not in group[n:]])
+                cand, lw = self._multistart(k, T)
+                T = cand[int(np.argmax(lw))]
+            self._fg_p = None
+            T = np.stack([T, self.icp(T)])
+            sc = self._constrained(T, self.scorer(T))
+            j = int(np.argmax(sc))
+            if sc[j] > best[1]:
+                best[0], best[1] = T[j].copy(), float(sc[j])
 
     def _try_move(self, best: list, move: Sequence) -> None:
         """Apply the re-seedings (object, cells, parked objects) of `move` to best = [T, score] in

@@ -205,9 +205,12 @@ def test_canonical_poses_rest_on_the_plane_or_on_what_is_under_them(scene):
     heights = np.array([pf.plane.height(prior.hull @ t[:3, :3].T + t[:3, 3]) for t in T])
     assert np.allclose(heights.min(axis=1), 0.0, atol=1e-6)  # resting on the table
     assert len({tuple(np.round(t[:3, :3], 6).ravel()) for t in T}) == 18  # all different
-    high_cells = low_cells + pf.plane.normal * 0.30  # a 31 cm high place: on top of something
-    heights = np.array([pf.plane.height(prior.hull @ t[:3, :3].T + t[:3, 3]) for t in pf.canonical_poses(0, high_cells)])
-    assert np.allclose(heights.max(axis=1), 0.31, atol=1e-6)  # its top at the place's top
+    high_cells = low_cells + pf.plane.normal * 0.30  # a 31 cm high place: a stack
+    T = pf.canonical_poses(0, high_cells)
+    heights = np.array([pf.plane.height(prior.hull @ t[:3, :3].T + t[:3, 3]) for t in T])
+    assert len(T) == 24  # every orientation twice: under the stack's top, and on the table
+    assert np.allclose(heights[:12].min(axis=1), 0.0, atol=1e-6)
+    assert np.allclose(heights[12:].max(axis=1), 0.31, atol=1e-6)  # its top at the place's top
 
 
 def test_multistart_fits_an_object_at_its_own_points(scene):
@@ -253,3 +256,34 @@ def test_shape_priors_are_a_function_of_the_mesh_and_kept_per_model():
     fresh = ShapePrior(box)
     assert np.array_equal(fresh.points, a.points) and np.array_equal(fresh.probe, a.probe)
     assert ShapePrior.of(trimesh.creation.box((0.1, 0.06, 0.05))) is not a
+
+
+def test_leave_out_replacement_puts_misplaced_objects_back(scene):
+    """One object 6 cm off and turned (leave-one-out), then both (leave-two-out) come back to
+    their points; a move is only kept if the scene scores better."""
+    f, names, meshes = scene
+    gt = np.stack([f.ground_truth[n].matrix for n in names])
+    score = _pose_cost(gt)
+    pf = ParticleFilter(meshes, names, f, np.random.default_rng(0), FilterParams(particles=40, iterations=1),
+                        scorer=score)
+    side = np.cross(pf.plane.normal, [1.0, 0.0, 0.0])
+    side /= np.linalg.norm(side)
+    turn = exp_so3(pf.plane.normal[None] * np.pi / 2)[0]
+    wrong = gt.copy()
+    wrong[0, :3, 3] += 0.06 * side
+    wrong[0, :3, :3] = turn @ wrong[0, :3, :3]
+    best = [wrong, float(score(wrong[None])[0])]
+    pf._try_replace(best)
+    assert add_s(best[0][0], gt[0], model_points(meshes[names[0]])) < 0.015
+    assert np.array_equal(best[0][1], gt[1]) or add_s(best[0][1], gt[1], model_points(meshes[names[1]])) < 0.005
+    both = best[0].copy()
+    both[:, :3, 3] += 0.03 * side
+    before = float(score(both[None])[0])
+    best = [both, before]
+    pf._try_replace(best, pairs=True)
+    assert best[1] > before
+    for k, n in enumerate(names):
+        assert add_s(best[0][k], gt[k], model_points(meshes[n])) < 0.015
+    kept = [gt.copy(), float(score(gt[None])[0])]
+    pf._try_replace(kept)
+    assert np.array_equal(kept[0], gt)  # nothing scores better than the truth: nothing changes
