@@ -8,15 +8,20 @@ while their diffusion anneals. Beyond the seed:
   the centroids of their connected clusters, the DBSCAN-like step), pushed back along the viewing
   ray by a fraction of the object's radius; half the orientations rest the object on a face of its
   bounding box, on the table or (half of those) with its top at the seed point's height (stacks);
-- a per-object annealed search first (`search_fraction` of the iterations): objects in turn,
-  largest first, the ones already searched held at their best pose, the others parked out of
-  view, proposals drawn preferably from the points the placed objects leave unexplained; then the
-  joint filter, which diffuses one object of every particle per iteration (so the change of the
-  whole-scene score is that object's doing) and tests exchanging each pair of objects' places;
-- an assignment exchange after the joint stage's first and last chunks: each pair of objects
+- a per-object search first (`search_fraction` of the iterations), a beam search: objects in
+  turn, largest first, the ones already placed held, the others parked out of view; the `beam`
+  best distinct partial scenes are kept, each with its own population; each kept scene proposes
+  the next object by a multi-start (ICP-fitted canonical poses, every box face down, at distinct
+  places of the points the placed objects leave unexplained, beside the rough draws), because
+  rough draws score alike wherever they land and only fitted poses tell a mug's place from a
+  box's; then the joint filter, which diffuses one object of every particle per iteration (so the
+  change of the whole-scene score is that object's doing) and tests exchanging objects' places;
+- global moves after the joint stage's first and last chunks, each kept only where the
+  whole-scene score improves: pair swaps of places; an assignment exchange (each pair of objects
   re-seeded over the point cluster the other explains, each object over each cluster no object
-  explains, kept where the whole-scene score improves (the per-object search's wrong
-  object-to-region assignments, which small diffusion cannot undo);
+  explains); and a leave-one-out re-search of every object by the multi-start with the others in
+  place (and, last, of every pair of neighbours in both orders: a flat box lifted onto what is
+  stacked on it cannot come down while its partner sits where it was);
 - adaptive annealing of lambda_r: each iteration's scale is the one that leaves a scheduled
   effective sample size (from half the particles down to a tenth), so the filter is independent of
   the likelihood's absolute scale (resolution, pixel counts);
@@ -26,10 +31,7 @@ while their diffusion anneals. Beyond the seed:
 - local refinement of the best hypotheses by multi-object point-to-plane ICP, batched over scenes
   (`perception.icp.SceneICP`: Warp kernels on a GPU, SciPy KD-trees on the CPU, so it runs where
   open3d is absent), each observed point pulling on the object nearest to it; the refined
-  hypotheses go back into the particle set after each stage;
-- a multi-start per-object search: each object's proposals include ICP-fitted canonical poses
-  (every box face down) at distinct places of the points left unexplained, so that the places
-  compete on fitted poses rather than on rough draws.
+  hypotheses go back into the particle set after each stage.
 
 The scoring is pluggable: any callable mapping poses (P, K, 4, 4) to log-likelihoods (P,);
 `RenderScorer` wraps `perception.likelihood.SceneLikelihood` (Warp, CPU or CUDA) at a reduced
