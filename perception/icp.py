@@ -193,7 +193,10 @@ class SceneICP:
 
         B, K = len(T), self.K
         obs, owner = self.observed, self._owner
-        near = np.min(np.linalg.norm(obs[None, :, None] - T[:, None, :, :3, 3], axis=3) - self.radii, axis=2)
+        # only points within reach of a movable object can move one (the others may still claim
+        # them: every object's samples are in the tree), so the rest are not queried at all
+        centres = T[:, mov][:, :, :3, 3]  # (B, K_movable, 3)
+        near = np.min(np.linalg.norm(obs[None, :, None] - centres[:, None], axis=3) - self.radii[mov], axis=2)
         keep = near < max_distance  # (B, N)
         active = np.flatnonzero(keep.sum(axis=1) >= MIN_KEPT)
         kept = [np.flatnonzero(keep[b]) for b in range(B)]

@@ -441,8 +441,10 @@ class ParticleFilter:
         from perception.icp import SceneICP
 
         # batched ICP: Warp kernels (one CUDA graph per batch shape) on a GPU, KD-trees on the CPU
-        self.scene_icp = SceneICP([q.points for q in self.priors], [q.normals for q in self.priors],
-                                  [q.radius for q in self.priors], self.fg_points, str(dev))
+        shapes = ([q.points for q in self.priors], [q.normals for q in self.priors], [q.radius for q in self.priors])
+        self.scene_icp = SceneICP(*shapes, self.fg_points, str(dev))
+        # the multi-start's many short fits only have to reach the right basin: fewer points
+        self.coarse_icp = SceneICP(*shapes, self.fg_points, str(dev), max_points=1500)
 
     # -- observation-derived hypotheses --
 
@@ -872,7 +874,7 @@ class ParticleFilter:
         if poses:
             refined = np.repeat(T[None], sum(len(x) for x in poses), axis=0)
             refined[:, k] = np.concatenate(poses)
-            refined = self.icp(refined, iterations=10, movable=[k])
+            refined = self.coarse_icp(refined, iterations=10, max_distance=p.icp_max_distance, movable=[k])
             cand = np.concatenate([cand, refined])
             lw = np.concatenate([lw, self._constrained(refined, self.scorer(refined))])
         return cand, lw
