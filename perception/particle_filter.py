@@ -107,7 +107,7 @@ class FilterParams:
     oversample: int = 4
     swaps: bool = True
     exchange: bool = True
-    beam: int = 3
+    beam: int = 5
     icp_iterations: int = 30
     icp_max_distance: float = 0.02
 
