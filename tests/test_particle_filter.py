@@ -14,6 +14,7 @@ from perception.particle_filter import (
     ParticleFilter,
     ParticleFilterEstimator,
     ShapePrior,
+    _groups,
     downsample_depth,
     exp_so3,
     farthest_points,
@@ -287,3 +288,29 @@ def test_leave_out_replacement_puts_misplaced_objects_back(scene):
     kept = [gt.copy(), float(score(gt[None])[0])]
     pf._try_replace(kept)
     assert np.array_equal(kept[0], gt)  # nothing scores better than the truth: nothing changes
+
+
+def test_beam_keeps_the_best_distinct_scenes_each_with_a_population_near_it(scene):
+    f, names, meshes = scene
+    pf = ParticleFilter(meshes, names, f, np.random.default_rng(0), FilterParams(particles=4, iterations=1),
+                        scorer=lambda T: np.zeros(len(T)))
+    rng = np.random.default_rng(1)
+    places = np.array([[0.0, 0.0, 0.8], [0.05, 0.0, 0.8], [0.0, 0.05, 0.8], [0.1, 0.1, 0.8]])
+    cand = np.tile(np.eye(4), (200, 2, 1, 1))
+    which = rng.integers(4, size=200)
+    cand[:, 0, :3, 3] = places[which] + rng.normal(size=(200, 3)) * 0.002  # 4 tight clusters
+    cand[:, 1, :3, 3] = [0.2, 0.0, 0.8]  # the placed object, the same everywhere
+    lw = -10.0 * which + rng.normal(size=200) * 0.1  # cluster 0 best, then 1, 2, 3
+    lw[:5] = -np.inf
+    parent = rng.integers(3, size=200)
+    bests, T, sc, src = pf._beam_select(cand, lw, parent, [0, 1], [12, 11, 11])
+    assert len(bests) == 3 and len(T) == len(sc) == 34
+    for g, (b, sl) in enumerate(zip(bests, _groups(34, 3))):
+        c = int(np.argmax(np.where(which == g, lw, -np.inf)))  # the best member of cluster g
+        assert np.array_equal(b[0], cand[c]) and b[1] == lw[c] and src[g] == parent[c]
+        assert np.array_equal(T[sl.start], cand[c])  # each population starts with its best
+        assert np.all(np.linalg.norm(T[sl, 0, :3, 3] - places[g], axis=1) < 0.02) and np.all(np.isfinite(sc[sl]))
+    one = np.repeat(cand[10:11], 50, axis=0)  # a single hypothesis: one population of all sizes
+    bests, T, sc, _ = pf._beam_select(one, np.zeros(50), np.zeros(50, int), [0, 1], [12, 11, 11])
+    assert len(bests) == 1 and len(T) == 34
+    assert [s.stop - s.start for s in _groups(10, 3)] == [4, 3, 3] and _groups(6, 1) == [slice(0, 6)]
