@@ -4,6 +4,7 @@
     .venv/bin/python -m bench.pose --device cuda:0       # GPU sweep of particles x iterations
     .venv/bin/python -m bench.pose --synthetic 5         # also 5 synthetic scenes (needs open3d)
     .venv/bin/python -m bench.pose --profile ...         # + where the first run's seconds go (cProfile)
+    .venv/bin/python -m bench.pose --synthetic 20 --write-synthetic .gpu/synth20   # frames to carry
 
 Runs with only numpy, scipy, warp and trimesh importable (no open3d, matplotlib or tqdm): the
 support plane, normals and refinement fall back to their NumPy/SciPy paths. A warm-up run (kernel
@@ -90,6 +91,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--synthetic", type=int, default=0, help="also N synthetic scenes (seed 0..N-1; needs open3d)")
     ap.add_argument("--profile", action="store_true", help="profile the first timed run (its seconds are inflated)")
+    ap.add_argument("--write-synthetic", type=Path, default=None, metavar="DIR",
+                    help="with --synthetic N: write the N scenes as frame folders DIR/synth-0-NNN (meshes in "
+                         "DIR/_meshes) and stop, e.g. to carry them to a GPU machine without open3d")
     args = ap.parse_args(argv)
 
     from perception.frames import load_meshes, read_frame
@@ -100,8 +104,15 @@ def main(argv: list[str] | None = None) -> int:
 
         from perception.commands import synthetic_frames
 
-        tmp = tempfile.mkdtemp(prefix="bench-pose-")
-        frames += synthetic_frames(args.synthetic, 0, Path(tmp), YCBV.parent / "models")
+        tmp = Path(tempfile.mkdtemp(prefix="bench-pose-")) if args.write_synthetic is None else args.write_synthetic / "_meshes"
+        made = synthetic_frames(args.synthetic, 0, tmp, YCBV.parent / "models")
+        if args.write_synthetic is not None:
+            from perception.frames import write_frame
+
+            for label, frame in made:
+                print(write_frame(frame, args.write_synthetic / label))
+            return 0
+        frames += made
     if args.config:
         configs = [tuple(int(x) for x in c.lower().split("x")) for c in args.config]
     else:
