@@ -31,10 +31,14 @@ def _frame(tmp_path):
 
 
 def test_two_processes_with_the_same_seed_give_identical_estimates():
-    folder = YCBV
-    outs = [subprocess.run([sys.executable, "-c", _RUN, str(folder)], capture_output=True, text=True, check=True,
-                           cwd=str(__import__("pathlib").Path(__file__).parents[1])).stdout.splitlines()[-1]
-            for _ in range(2)]
+    root = str(__import__("pathlib").Path(__file__).parents[1])
+    procs = [subprocess.Popen([sys.executable, "-c", _RUN, str(YCBV)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True, cwd=root) for _ in range(2)]  # side by side: the same work, half the wait
+    outs = []
+    for proc in procs:
+        out, err = proc.communicate(timeout=600)
+        assert proc.returncode == 0, err[-2000:]
+        outs.append(out.splitlines()[-1])
     assert outs[0].startswith('RESULT') and outs[0] == outs[1]
 
 
