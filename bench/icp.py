@@ -21,7 +21,8 @@ import time
 
 import numpy as np
 
-from perception.icp import MIN_ROWS, SceneICP, _exp_so3, _schedule, subsample_stride
+from perception.icp import SceneICP, icp_reference, subsample_stride
+from perception.rotations import exp_so3
 
 
 def scene(rng: np.random.Generator, K: int, n_samples: int, n_observed: int):
@@ -38,7 +39,7 @@ def scene(rng: np.random.Generator, K: int, n_samples: int, n_observed: int):
         p, f = trimesh.sample.sample_surface(mesh, n_samples, seed=int(rng.integers(2**31)))
         pts.append(np.asarray(p)), nrm.append(np.asarray(mesh.face_normals[f]))
         radii.append(float(np.linalg.norm(mesh.vertices, axis=1).max()))
-        T[k, :3, :3] = _exp_so3(rng.normal(size=3))
+        T[k, :3, :3] = exp_so3(rng.normal(size=3))
         T[k, :3, 3] = [(k - (K - 1) / 2) * 0.16, 0.0, 0.7]
         q, g = trimesh.sample.sample_surface(mesh, n_observed // K * 2, seed=int(rng.integers(2**31)))
         x, xn = np.asarray(q) @ T[k, :3, :3].T + T[k, :3, 3], mesh.face_normals[g] @ T[k, :3, :3].T
@@ -52,7 +53,7 @@ def perturb(T: np.ndarray, rng: np.random.Generator, B: int) -> np.ndarray:
     for b in range(B):
         for k in range(len(T)):
             a, d = rng.normal(size=3), rng.normal(size=3)
-            out[b, k, :3, :3] = _exp_so3(a / np.linalg.norm(a) * np.radians(5.0)) @ T[k, :3, :3]
+            out[b, k, :3, :3] = exp_so3(a / np.linalg.norm(a) * np.radians(5.0)) @ T[k, :3, :3]
             out[b, k, :3, 3] += d / np.linalg.norm(d) * 0.01
     return out
 
@@ -82,50 +83,21 @@ class DeviceNearest:
 
 
 class PerScene:
-    """`ParticleFilter.icp`'s loop, one scene (K, 4, 4) per call, with the same observed points."""
+    """`ParticleFilter.icp`'s loop, one scene (K, 4, 4) per call, with the same observed points:
+    `icp_reference` with the old correspondence search (the device kernel on CUDA, else a KD-tree)."""
 
     def __init__(self, pts, nrm, radii, obs, device: str) -> None:
-        self.pts, self.nrm, self.radii, self.obs = pts, nrm, np.asarray(radii), obs
-        from perception import kernels
-
-        self.nearest = None
-        if device.startswith("cuda") and hasattr(kernels, "nearest_point"):
-            self.nearest = DeviceNearest(device)
+        self.shapes, self.obs = (pts, nrm, np.asarray(radii)), obs
+        self.nearest = DeviceNearest(device) if device.startswith("cuda") else _kd_nearest
 
     def __call__(self, T: np.ndarray, n_it: int, max_distance: float = 0.02) -> np.ndarray:
-        from scipy.spatial import cKDTree
+        return icp_reference(*self.shapes, self.obs, T, n_it, max_distance, nearest=self.nearest)
 
-        T = np.array(T, dtype=np.float64)
-        obs = self.obs
-        near = np.min(np.linalg.norm(obs[:, None] - T[None, :, :3, 3], axis=2) - self.radii, axis=1)
-        obs = obs[near < max_distance]
-        if len(obs) < 10:
-            return T
-        for dmax in _schedule(n_it, max_distance):
-            X, Nn, O = [], [], []
-            for k in range(len(T)):
-                x = self.pts[k] @ T[k, :3, :3].T + T[k, :3, 3]
-                n = self.nrm[k] @ T[k, :3, :3].T
-                vis = np.einsum("ij,ij->i", n, x) < 0
-                X.append(x[vis]), Nn.append(n[vis]), O.append(np.full(int(vis.sum()), k))
-            X, Nn, O = np.concatenate(X), np.concatenate(Nn), np.concatenate(O)
-            if self.nearest is not None:
-                dist, j = self.nearest(X, obs, dmax)
-            else:
-                dist, j = cKDTree(X).query(obs, k=1, distance_upper_bound=dmax)
-            ok = np.isfinite(dist)
-            for k in range(len(T)):
-                sel = ok & (O[np.minimum(j, len(X) - 1)] == k)
-                if sel.sum() < MIN_ROWS:
-                    continue
-                src, nn, dst = X[j[sel]], Nn[j[sel]], obs[sel]
-                c = T[k, :3, 3].copy()
-                A = np.concatenate([np.cross(src - c, nn), nn], axis=1)
-                b = -np.einsum("ij,ij->i", src - dst, nn)
-                x = np.linalg.solve(A.T @ A + 1e-6 * len(A) * np.eye(6), A.T @ b)
-                T[k, :3, :3] = _exp_so3(x[:3]) @ T[k, :3, :3]
-                T[k, :3, 3] = c + x[3:]
-        return T
+
+def _kd_nearest(points: np.ndarray, query: np.ndarray, max_distance: float) -> tuple[np.ndarray, np.ndarray]:
+    from scipy.spatial import cKDTree
+
+    return cKDTree(points).query(query, k=1, distance_upper_bound=max_distance)
 
 
 def _time(fn, repeat: int) -> tuple[float, np.ndarray]:

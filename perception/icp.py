@@ -32,25 +32,11 @@ from collections.abc import Sequence
 import numpy as np
 
 from domain.errors import UnknownChoiceError, choices_message
+from perception.rotations import exp_so3
 
 BACKENDS = ("warp", "kdtree")
 MIN_ROWS = 12  # correspondences an object needs to move in an iteration
 MIN_KEPT = 10  # observed points a scene needs near its objects to be refined at all
-
-
-def _exp_so3(w: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) of rotation vectors (..., 3) [rad] (Rodrigues)."""
-    w = np.asarray(w, dtype=np.float64)
-    th = np.linalg.norm(w, axis=-1)
-    small = th < 1e-9
-    u = w / np.where(small, 1.0, th)[..., None]
-    Kx = np.zeros(w.shape[:-1] + (3, 3))
-    Kx[..., 0, 1], Kx[..., 0, 2], Kx[..., 1, 2] = -u[..., 2], u[..., 1], -u[..., 0]
-    Kx[..., 1, 0], Kx[..., 2, 0], Kx[..., 2, 1] = u[..., 2], -u[..., 1], u[..., 0]
-    s, c = np.sin(th)[..., None, None], (1.0 - np.cos(th))[..., None, None]
-    R = np.eye(3) + s * Kx + c * (Kx @ Kx)
-    R[small] = np.eye(3)
-    return R
 
 
 def subsample_stride(n: int, max_points: int) -> int:
@@ -73,14 +59,27 @@ def _movable_mask(K: int, movable: Sequence[int] | None) -> np.ndarray:
     return mask
 
 
+def nearest_brute_force(points: np.ndarray, query: np.ndarray, max_distance: float) -> tuple[np.ndarray, np.ndarray]:
+    """For each query point (M, 3), the (distance [m], index) of the nearest of `points` (S, 3)
+    closer than `max_distance`, else (inf, S): `cKDTree.query(..., distance_upper_bound=)`'s answer."""
+    d2 = ((query[:, None, :] - points[None, :, :]) ** 2).sum(axis=2)
+    j = np.argmin(d2, axis=1)
+    d2 = d2[np.arange(len(query)), j]
+    ok = d2 < max_distance * max_distance
+    return np.where(ok, np.sqrt(d2), np.inf), np.where(ok, j, len(points))
+
+
 def icp_reference(points: Sequence[np.ndarray], normals: Sequence[np.ndarray], radii: Sequence[float],
                   observed: np.ndarray, T: np.ndarray, iterations: int = 30, max_distance: float = 0.02,
-                  movable: Sequence[int] | None = None, max_points: int = 4000) -> np.ndarray:
-    """The definition, one scene at a time, in float64 with brute-force nearest points (slow; for tests).
+                  movable: Sequence[int] | None = None, max_points: int = 4000,
+                  nearest=nearest_brute_force) -> np.ndarray:
+    """The definition, one scene at a time, in float64 (slow; for tests, and the per-scene loop
+    the batched class replaced: bench/icp.py passes it the old correspondence searches).
 
     points, normals: per object k, its surface samples and unit normals (n_k, 3), model frame [m];
     radii: per object, its bounding radius [m] (max vertex norm); observed (N, 3): camera-frame
-    points [m], strided to at most `max_points`; T (B, K, 4, 4) or (K, 4, 4): T_camera_object.
+    points [m], strided to at most `max_points`; T (B, K, 4, 4) or (K, 4, 4): T_camera_object;
+    nearest(points, query, max_distance) -> (distance, index), `nearest_brute_force`'s contract.
     Returns the refined poses, T's shape, float64.
     """
     T = np.array(T, dtype=np.float64)
@@ -106,11 +105,10 @@ def icp_reference(points: Sequence[np.ndarray], normals: Sequence[np.ndarray], r
             X, Nn, O = np.concatenate(X), np.concatenate(Nn), np.concatenate(O)
             if len(X) == 0:
                 break
-            d2 = ((obs[:, None, :] - X[None, :, :]) ** 2).sum(axis=2)
-            j = np.argmin(d2, axis=1)
-            ok = d2[np.arange(len(obs)), j] < dmax * dmax
+            dist, j = nearest(X, obs, dmax)
+            ok = np.isfinite(dist)
             for k in np.flatnonzero(mov):
-                sel = ok & (O[j] == k)
+                sel = ok & (O[np.minimum(j, len(X) - 1)] == k)
                 if sel.sum() < MIN_ROWS:
                     continue
                 src, nn, dst = X[j[sel]], Nn[j[sel]], obs[sel]
@@ -118,7 +116,7 @@ def icp_reference(points: Sequence[np.ndarray], normals: Sequence[np.ndarray], r
                 A = np.concatenate([np.cross(src - c, nn), nn], axis=1)
                 b = -np.einsum("ij,ij->i", src - dst, nn)
                 x = np.linalg.solve(A.T @ A + 1e-6 * len(A) * np.eye(6), A.T @ b)
-                T_s[k, :3, :3] = _exp_so3(x[:3]) @ T_s[k, :3, :3]
+                T_s[k, :3, :3] = exp_so3(x[:3]) @ T_s[k, :3, :3]
                 T_s[k, :3, 3] = c + x[3:]
     return T[0] if single else T
 
@@ -235,7 +233,7 @@ class SceneICP:
             H += 1e-6 * m[:, None, None] * np.eye(6)
             x = np.linalg.solve(H, g[..., None])[..., 0]  # (G, 6)
             bq, kq = np.divmod(groups, K)
-            T[bq, kq, :3, :3] = _exp_so3(x[:, :3]) @ T[bq, kq, :3, :3]
+            T[bq, kq, :3, :3] = exp_so3(x[:, :3]) @ T[bq, kq, :3, :3]
             T[bq, kq, :3, 3] += x[:, 3:]
         return T
 

@@ -52,6 +52,7 @@ from domain.types import CameraIntrinsics, ObjectEstimate, Pose, SceneEstimate
 from perception.frames import Frame
 from perception.plugin import PoseEstimator, Progress
 from perception.resampling import normalized_weights, systematic_resample
+from perception.rotations import exp_so3, random_rotations, rotation_angle
 from perception.support import SupportPlane, depth_points, fit_support_plane
 
 Scorer = Callable[[np.ndarray], np.ndarray]
@@ -118,45 +119,6 @@ class FilterParams:
             raise ValueError(f"resolution must be in (0, 1], got {self.resolution}")
 
 
-# --- rotations --------------------------------------------------------------------------------
-
-
-def exp_so3(w: np.ndarray) -> np.ndarray:
-    """Rotation matrices (N, 3, 3) of rotation vectors (N, 3) [rad] (Rodrigues)."""
-    w = np.asarray(w, dtype=np.float64).reshape(-1, 3)
-    th = np.linalg.norm(w, axis=1)
-    small = th < 1e-9
-    k = w / np.where(small, 1.0, th)[:, None]
-    K = np.zeros((len(w), 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
-    s, c = np.sin(th)[:, None, None], (1 - np.cos(th))[:, None, None]
-    R = np.eye(3)[None] + s * K + c * (K @ K)
-    R[small] = np.eye(3)
-    return R
-
-
-def random_rotations(n: int, rng: np.random.Generator) -> np.ndarray:
-    """`n` rotations (n, 3, 3) uniform on SO(3) (normalised Gaussian quaternions)."""
-    q = rng.normal(size=(n, 4))
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    w, x, y, z = q.T
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        axis=1,
-    )
-
-
-def rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
-    """Angles [rad] between rotations (..., 3, 3)."""
-    c = (np.einsum("...ij,...ij->...", Ra, Rb) - 1.0) / 2.0
-    return np.arccos(np.clip(c, -1.0, 1.0))
-
-
 def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The smallest rotation (3, 3) taking unit vector a to unit vector b."""
     v = np.cross(a, b)
@@ -165,8 +127,8 @@ def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         if c > 0:
             return np.eye(3)
         perp = np.cross(a, [1.0, 0, 0]) if abs(a[0]) < 0.9 else np.cross(a, [0, 1.0, 0])
-        return exp_so3(perp / np.linalg.norm(perp) * np.pi)[0]
-    return exp_so3(v / s * np.arctan2(s, c))[0]
+        return exp_so3(perp / np.linalg.norm(perp) * np.pi)
+    return exp_so3(v / s * np.arctan2(s, c))
 
 
 # --- object shape priors ----------------------------------------------------------------------

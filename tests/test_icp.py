@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from perception.icp import SceneICP, _exp_so3, icp_reference
+from perception.icp import SceneICP, icp_reference
+from perception.rotations import exp_so3
 
 # three convex models [m]; the cylinder's spin about its axis is not observable
 MODELS = (
@@ -30,7 +31,7 @@ def _scene(rng, K, n_model, n_obs, noise=0.0):
         p, n = _samples(MODELS[k], n_model, seed=10 + k)
         pts.append(p), nrm.append(n)
         radii.append(float(np.linalg.norm(MODELS[k].vertices, axis=1).max()))
-        T[k, :3, :3] = _exp_so3(rng.normal(size=3) * 1.5)
+        T[k, :3, :3] = exp_so3(rng.normal(size=3) * 1.5)
         T[k, :3, 3] = [(k - (K - 1) / 2) * 0.16, 0.02 * rng.normal(), 0.7]
         q, qn = _samples(MODELS[k], n_obs, seed=int(rng.integers(2**31)))
         x, xn = q @ T[k, :3, :3].T + T[k, :3, 3], qn @ T[k, :3, :3].T
@@ -49,7 +50,7 @@ def _perturb(T, rng, B, trans=0.01, angle=np.radians(5.0)):
         for k in range(K):
             axis = rng.normal(size=3)
             d = rng.normal(size=3)
-            out[b, k, :3, :3] = _exp_so3(axis / np.linalg.norm(axis) * angle) @ T[k, :3, :3]
+            out[b, k, :3, :3] = exp_so3(axis / np.linalg.norm(axis) * angle) @ T[k, :3, :3]
             out[b, k, :3, 3] += d / np.linalg.norm(d) * trans
     return out
 

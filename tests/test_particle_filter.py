@@ -119,7 +119,7 @@ def test_icp_recovers_a_perturbed_mug(tmp_path):
     rng = np.random.default_rng(2)
     start = gt.copy()
     for k in range(2):
-        start[k, :3, :3] = exp_so3(rng.normal(size=3) * 0.06)[0] @ gt[k, :3, :3]
+        start[k, :3, :3] = exp_so3(rng.normal(size=3) * 0.06) @ gt[k, :3, :3]
         start[k, :3, 3] += rng.normal(size=3) * 0.006
     out = pf.icp(start)
     for k, n in enumerate(names):
