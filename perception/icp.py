@@ -32,6 +32,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from domain.errors import UnknownChoiceError, choices_message
+from perception.graphs import padded_size
 from perception.rotations import exp_so3
 
 BACKENDS = ("warp", "kdtree")
@@ -130,14 +131,16 @@ class SceneICP:
     `max_points`; device: "cpu" or "cuda[:N]"; backend: "warp" (kernels, the default on CUDA) or
     "kdtree" (SciPy, the default on the CPU); lanes: threads per (scene, object) summing the normal
     equations (default 128 on CUDA, 1 on the CPU); nearest_lanes: threads per (scene, observed
-    point) searching its nearest sample (default 16 on CUDA, 1 on the CPU); use_graph: capture the loop in a CUDA graph
-    (CUDA only). Device buffers are allocated here and grown to the largest batch seen.
+    point) searching its nearest sample (default 16 on CUDA, 1 on the CPU); use_graph: capture the
+    loop in a CUDA graph (CUDA only); pad_batches: launch padded batch sizes
+    (`perception.graphs.padded_size`, default: with graphs), so that a few graphs serve every batch
+    size. Device buffers are allocated here and grown to the largest batch seen.
     """
 
     def __init__(self, points: Sequence[np.ndarray], normals: Sequence[np.ndarray], radii: Sequence[float],
                  observed: np.ndarray, device: str = "cpu", *, backend: str | None = None,
                  max_points: int = 4000, lanes: int | None = None, nearest_lanes: int | None = None,
-                 use_graph: bool = True) -> None:
+                 use_graph: bool = True, pad_batches: bool | None = None) -> None:
         if not (len(points) == len(normals) == len(radii)) or len(points) == 0:
             raise ValueError("points, normals and radii need one entry per object (at least one)")
         self.K = len(points)
@@ -159,6 +162,7 @@ class SceneICP:
         self.backend = backend
         if backend == "warp":
             self._init_warp(lanes, nearest_lanes, use_graph)
+            self.pad_batches = self.use_graph if pad_batches is None else bool(pad_batches)
 
     # -- public --
 
@@ -307,11 +311,14 @@ class SceneICP:
         """T (B, K, 4, 4) refined in place on the device: poses up, the loop (a graph replay on
         CUDA), poses down; one synchronisation per call."""
         wp, dev = self.wp, self.device
-        B, K = len(T), self.K
+        n, K = len(T), self.K
+        B = padded_size(n) if self.pad_batches else n  # rows n..B repeat the last scene
         if B > self._cap:
             self._grow(max(B, 2 * self._cap))
-        self._R_host.numpy()[:B] = T[:, :, :3, :3]
-        self._t_host.numpy()[:B] = T[:, :, :3, 3]
+        self._R_host.numpy()[:n] = T[:, :, :3, :3]
+        self._t_host.numpy()[:n] = T[:, :, :3, 3]
+        self._R_host.numpy()[n:B] = T[-1, :, :3, :3]
+        self._t_host.numpy()[n:B] = T[-1, :, :3, 3]
         self._movable.assign(mov.astype(np.int32))
         if dev.is_cuda:
             wp.copy(self._R, self._R_host, count=B * K)
@@ -330,6 +337,6 @@ class SceneICP:
             wp.copy(self._R_host, self._R, count=B * K)
             wp.copy(self._t_host, self._t, count=B * K)
             wp.synchronize_device(dev)
-        T[:, :, :3, :3] = self._R_host.numpy()[:B]
-        T[:, :, :3, 3] = self._t_host.numpy()[:B]
+        T[:, :, :3, :3] = self._R_host.numpy()[:n]
+        T[:, :, :3, 3] = self._t_host.numpy()[:n]
         return T

@@ -44,6 +44,7 @@ import warp as wp
 from domain.errors import UnknownChoiceError, choices_message
 from domain.types import CameraIntrinsics
 from perception import kernels
+from perception.graphs import padded_size
 from perception.models import ModelLibrary
 from perception.observation import clean_depth
 from perception.renderer import SceneRenderer
@@ -121,7 +122,9 @@ class SceneLikelihood:
     z = 0 of that frame, static known geometry, infinite unless support_half_extents (x, y) [m] make
     it a finite table top (see `perception.renderer`); strategy: "roi", "raster" or "naive";
     threads_per_particle: ROI walkers per particle (default 512 on CUDA, 1 on the CPU); use_graph:
-    capture each iteration in a CUDA graph (CUDA only); pixel_stride: score every s-th pixel.
+    capture each iteration in a CUDA graph (CUDA only); pixel_stride: score every s-th pixel;
+    pad_batches: launch padded batch sizes (`perception.graphs.padded_size`, default: with graphs),
+    so that a few graphs serve every particle count.
     """
 
     def __init__(
@@ -139,6 +142,7 @@ class SceneLikelihood:
         threads_per_particle: int | None = None,
         use_graph: bool = True,
         pixel_stride: int = 1,
+        pad_batches: bool | None = None,
     ) -> None:
         if strategy not in STRATEGIES:
             raise UnknownChoiceError(choices_message("likelihood strategy", strategy, STRATEGIES))
@@ -159,6 +163,7 @@ class SceneLikelihood:
         self.max_particles = r.max_particles
         self.threads = int(threads_per_particle or (512 if dev.is_cuda else 1))
         self.use_graph = bool(use_graph and dev.is_cuda)
+        self.pad_batches = self.use_graph if pad_batches is None else bool(pad_batches)
         H, W = intrinsics.height, intrinsics.width
         self._obs_depth = wp.zeros((H, W), dtype=float, device=dev)
         self._obs_normals = wp.zeros((H, W), dtype=wp.vec3, device=dev)
@@ -281,7 +286,9 @@ class SceneLikelihood:
             from domain.errors import ObservationError
 
             raise ObservationError("set_observation() must be called before evaluate()")
-        P = self.renderer.upload(T_camera_objects)
+        n = len(T_camera_objects)
+        P = padded_size(n, self.max_particles) if self.pad_batches and n >= 1 else n
+        self.renderer.upload(T_camera_objects, pad_to=P)
         if self.use_graph:
             graph = self._graphs.get(P)
             if graph is None:
@@ -291,6 +298,7 @@ class SceneLikelihood:
             wp.capture_launch(graph)
         else:
             self._launch(P)
+        P = n
         if self.device.is_cuda:
             wp.copy(self._acc_host, self._acc)
             wp.synchronize_device(self.device)

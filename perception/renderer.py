@@ -104,8 +104,9 @@ class SceneRenderer:
         k = self.intrinsics
         return (float(k.fx), float(k.fy), float(k.cx), float(k.cy))
 
-    def upload(self, T_camera_objects: np.ndarray) -> int:
-        """Copy particle poses (P, K, 4, 4) [m] into the device buffer; returns P. No allocation."""
+    def upload(self, T_camera_objects: np.ndarray, pad_to: int | None = None) -> int:
+        """Copy particle poses (P, K, 4, 4) [m] into the device buffer; returns P. No allocation.
+        With `pad_to` (<= max_particles), rows P to pad_to repeat the last particle."""
         T = np.asarray(T_camera_objects)
         K = len(self.object_names)
         if T.ndim != 4 or T.shape[1:] != (K, 4, 4):
@@ -114,6 +115,8 @@ class SceneRenderer:
         if not 1 <= P <= self.max_particles:
             raise ValueError(f"between 1 and max_particles={self.max_particles} particles, got {P}")
         self._T_host_np[:P] = T
+        if pad_to is not None and pad_to > P:
+            self._T_host_np[P:pad_to] = T[-1]
         if self.device.is_cuda:
             wp.copy(self.T_camera_objects, self._T_host)
         return P

@@ -192,3 +192,14 @@ def test_cuda_matches_reference(small, use_graph):
     np.testing.assert_array_equal(again[:, [0, 2]], T0[:, [0, 2]])
     want = icp_reference(pts, nrm, radii, obs, T0, iterations=10, movable=[1])
     assert _errors(again, want)[0].max() < 5e-4
+
+
+def test_padded_batches_give_the_unpadded_answers(small):
+    """Padding a batch (as CUDA graphs do, here forced on the CPU) changes no scene's answer,
+    whatever the batch sizes before it."""
+    pts, nrm, radii, obs, T, T0, ref = small
+    plain = SceneICP(pts, nrm, radii, obs, device="cpu", backend="warp", pad_batches=False)
+    padded = SceneICP(pts, nrm, radii, obs, device="cpu", backend="warp", pad_batches=True)
+    for B in (3, 1, 2):
+        np.testing.assert_allclose(padded(T0[:B], iterations=10), plain(T0[:B], iterations=10), atol=1e-12)
+    assert padded._cap >= 16 > plain._cap

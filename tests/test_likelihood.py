@@ -125,6 +125,26 @@ def test_roi_equals_naive_and_tolerates_fewer_particles(library, meshes) -> None
     np.testing.assert_allclose(roi.evaluate(T).log_weight, a.log_weight, rtol=1e-6)  # no state leaks
 
 
+@pytest.mark.parametrize("strategy", ["roi", "raster"])
+def test_padded_batches_give_the_unpadded_answers(library, meshes, strategy) -> None:
+    """Padding a batch to a graph size (forced here on the CPU) changes no particle's score, and
+    leaves the raster z-buffer empty for the next batch."""
+    rng = np.random.default_rng(9)
+    names = list(library.names)
+    Ts = support_frame()
+    T_true = random_particles(rng, 1, len(names))
+    obs_d, obs_n = observation_of(rng, [meshes[n] for n in names], T_true, Ts)
+    T = particles_around(rng, T_true, 12)
+    liks = [SceneLikelihood(library, names, INTRINSICS, 24, T_camera_support=Ts, strategy=strategy, pad_batches=pad)
+            for pad in (False, True)]
+    for lik in liks:
+        lik.set_observation(obs_d, obs_n)
+    for P in (12, 3, 7):
+        plain, padded = (lik.evaluate(T[:P]).log_weight for lik in liks)
+        assert padded.shape == (P,)
+        np.testing.assert_allclose(padded, plain, rtol=1e-9)
+
+
 def test_observation_changes_the_score(library, meshes) -> None:
     rng = np.random.default_rng(8)
     names = list(library.names)
