@@ -55,7 +55,7 @@ def run_one(frame, names, meshes, device: str, particles: int, iterations: int, 
     wall = time.perf_counter() - t
     errs = {n: add_s(out.get(n).T_camera_object, frame.ground_truth[n], model_points(meshes[n])) for n in names}
     return {"particles": particles, "iterations": iterations, "seed": seed, "seconds": wall,
-            "filter_seconds": est.last_result.seconds, "add_s_mm": {n: 1000 * e for n, e in errs.items()},
+            "filter_seconds": est.last_result.seconds, "stages": est.last_result.stages, "add_s_mm": {n: 1000 * e for n, e in errs.items()},
             "all_below_1cm": bool(all(e < 0.01 for e in errs.values()))}
 
 
@@ -94,7 +94,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--write-synthetic", type=Path, default=None, metavar="DIR",
                     help="with --synthetic N: write the N scenes as frame folders DIR/synth-0-NNN (meshes in "
                          "DIR/_meshes) and stop, e.g. to carry them to a GPU machine without open3d")
+    ap.add_argument("--unpadded", action="store_true",
+                    help="A/B: launch every batch at its own size (a CUDA graph per size, as before perception.graphs)")
     args = ap.parse_args(argv)
+    if args.unpadded:
+        from perception import icp, likelihood
+
+        icp.padded_size = likelihood.padded_size = lambda n, cap=None: n
 
     from perception.frames import load_meshes, read_frame
 
@@ -137,8 +143,9 @@ def main(argv: list[str] | None = None) -> int:
                 r["frame"] = label
                 results.append(r)
                 errs = " ".join(f"{n}={e:.1f}" for n, e in r["add_s_mm"].items())
+                stages = " ".join(f"{k} {v:.2f}" for k, v in r["stages"].items())
                 print(f"{label:40s} P={P:4d} N={N:4d} seed={seed} {r['seconds']:7.2f} s  ADD-S [mm] {errs}"
-                      f"  {'OK' if r['all_below_1cm'] else 'MISS'}", flush=True)
+                      f"  {'OK' if r['all_below_1cm'] else 'MISS'}  [{stages}]", flush=True)
                 if os.environ.get("OUT"):  # after every run: a cut-off run keeps what it measured
                     Path(os.environ["OUT"]).mkdir(parents=True, exist_ok=True)
                     (Path(os.environ["OUT"]) / "pose_runs.json").write_text(

@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -365,7 +365,10 @@ def normals_from_depth(depth: np.ndarray, k: CameraIntrinsics) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class FilterResult:
-    """The best scene (K, 4, 4) T_camera_object, its log-likelihood, the particle set and trace."""
+    """The best scene (K, 4, 4) T_camera_object, its log-likelihood, the particle set and trace;
+    `seconds` of the run and, per stage ("setup": the filter's construction, "search": the
+    per-object beam search, "joint": the joint filter's iterations, "moves": the global moves,
+    "refine": the final ICP), its seconds in `stages`."""
 
     T_camera_objects: np.ndarray
     score: float
@@ -374,6 +377,7 @@ class FilterResult:
     weights: np.ndarray  # (P,)
     plane: SupportPlane
     seconds: float
+    stages: dict = field(default_factory=dict)
 
 
 class ParticleFilter:
@@ -382,6 +386,7 @@ class ParticleFilter:
     def __init__(self, meshes: dict, names: Sequence[str], frame: Frame, rng: np.random.Generator,
                  params: FilterParams = FilterParams(), *, scorer: Scorer | None = None, device: str = "cpu",
                  plane: SupportPlane | None = None) -> None:
+        t0 = time.perf_counter()
         self.names = tuple(names)
         self.params = params
         self.rng = rng
@@ -407,6 +412,7 @@ class ParticleFilter:
         self.scene_icp = SceneICP(*shapes, self.fg_points, str(dev))
         # the multi-start's many short fits only have to reach the right basin: fewer points
         self.coarse_icp = SceneICP(*shapes, self.fg_points, str(dev), max_points=1500)
+        self.setup_seconds = time.perf_counter() - t0
 
     # -- observation-derived hypotheses --
 
@@ -719,6 +725,7 @@ class ParticleFilter:
         joint filter over all objects, then ICP refinement. The first `search_fraction` of the
         iterations go to the per-object stage."""
         t0 = time.perf_counter()
+        stages = {"setup": self.setup_seconds, "search": 0.0, "joint": 0.0, "moves": 0.0, "refine": 0.0}
         p = self.params
         P, K, N = p.particles, len(self.names), p.iterations
         n_search = int(round(N * p.search_fraction)) if K > 1 else 0
@@ -753,6 +760,7 @@ class ParticleFilter:
             best = max(bests, key=lambda b: b[1])
         else:
             T = self.initial_particles()
+        stages["search"] = time.perf_counter() - t0
         self._fg_p = None
         self._active = [True] * K
         # joint stage: every object diffused in turn, from the per-object particle sets
@@ -766,8 +774,11 @@ class ParticleFilter:
         for c in range(chunks):
             n_c = n_joint // chunks + (1 if c < n_joint % chunks else 0)
             ca, cb = a0 + (1 - a0) * c / chunks, a0 + (1 - a0) * (c + 1) / chunks
+            t1 = time.perf_counter()
             T, lw = self._anneal(T, lw, list(range(K)), n_c, ca, cb, [best], progress, trace, True)
             T, lw = self._inject_refined(T, lw, best, None)
+            t2 = time.perf_counter()
+            stages["joint"] += t2 - t1
             if p.swaps and K > 1 and c in (0, chunks - 1):
                 self._try_swaps(best)
                 T[np.argmin(lw)], lw[np.argmin(lw)] = best[0], best[1]
@@ -778,12 +789,15 @@ class ParticleFilter:
                     if c == chunks - 1:
                         self._try_replace(best, pairs=True)
                 T[np.argmin(lw)], lw[np.argmin(lw)] = best[0], best[1]
+            stages["moves"] += time.perf_counter() - t2
         best_T, best_lw = best
         weights = normalized_weights(self._lambda(lw, p.ess_end) * lw)
+        t1 = time.perf_counter()
         if p.refine_top > 0:
             best_T, best_lw = self._refine(T, lw, best_T, best_lw)
             trace.append(best_lw)
-        return FilterResult(best_T, best_lw, tuple(trace), T, weights, self.plane, time.perf_counter() - t0)
+        stages["refine"] = time.perf_counter() - t1
+        return FilterResult(best_T, best_lw, tuple(trace), T, weights, self.plane, time.perf_counter() - t0, stages)
 
     # -- refinement --
 
