@@ -81,7 +81,9 @@ class FilterParams:
     beam: distinct partial scenes the per-object search keeps (each with particles / beam of the
     particles), so that a first object put in the wrong place need not doom the rest;
     exchange: test re-seeding each object at each cluster of points the estimate leaves unexplained
-    (the assignment exchange, with the pair swaps).
+    (the assignment exchange, with the pair swaps);
+    replace: test searching each object (last also each pair of neighbours) afresh with the others
+    in place (the leave-one-out and leave-two-out moves).
     """
 
     particles: int = 625
@@ -108,6 +110,7 @@ class FilterParams:
     oversample: int = 4
     swaps: bool = True
     exchange: bool = True
+    replace: bool = True
     beam: int = 5
     icp_iterations: int = 30
     icp_max_distance: float = 0.02
@@ -589,13 +592,18 @@ class ParticleFilter:
         seen = counted & (d > x[..., 2] - 0.015)
         return seen.sum(axis=1) / np.maximum(counted.sum(axis=1), 1)
 
-    def _constrained(self, T: np.ndarray, lw: np.ndarray) -> np.ndarray:
+    def _constrained(self, T: np.ndarray, lw: np.ndarray, parts: Sequence[slice] | None = None) -> np.ndarray:
+        """lw with the infeasible scenes of T at -inf, or, where all of them are infeasible, lowered
+        by 1e6 per metre of violation (so that they still rank); with `parts`, each slice of the
+        batch on its own (one kernel call for all)."""
         if not self.params.constraints:
             return lw
-        bad = self.violation(T) > 0
-        if np.all(bad):
-            return lw - 1e6 * self.violation(T)
-        return np.where(bad, -np.inf, lw)
+        v = self.violation(T)
+        out = np.where(v > 0, -np.inf, lw)
+        for sl in parts or [slice(None)]:
+            if np.all(v[sl] > 0):
+                out[sl] = lw[sl] - 1e6 * v[sl]
+        return out
 
     # -- the loop --
 
@@ -744,12 +752,10 @@ class ParticleFilter:
             for step, k in enumerate(order):
                 placed = order[:step]
                 self._active[k] = True
-                cands, lws, parents, fg_ps = [], [], [], []
-                for g, b in enumerate(bests):  # every kept partial scene proposes object k
-                    self._explain_away(b[0], placed)
-                    fg_ps.append(self._fg_p)
-                    c, l = self._multistart(k, b[0], p.oversample * P // len(bests))
-                    cands.append(c), lws.append(l), parents.append(np.full(len(l), g))
+                # every kept partial scene proposes object k
+                out = self._multistarts([(k, b[0], p.oversample * P // len(bests), placed) for b in bests])
+                cands, lws, fg_ps = zip(*out)
+                parents = [np.full(len(l), g) for g, l in enumerate(lws)]
                 bests, T, lw, src = self._beam_select(np.concatenate(cands), np.concatenate(lws),
                                                       np.concatenate(parents), placed + [k],
                                                       [sl_.stop - sl_.start for sl_ in _groups(P, beam)])
@@ -782,9 +788,10 @@ class ParticleFilter:
             if p.swaps and K > 1 and c in (0, chunks - 1):
                 self._try_swaps(best)
                 T[np.argmin(lw)], lw[np.argmin(lw)] = best[0], best[1]
-            if p.exchange and c in (0, chunks - 1):
-                self._try_exchange(best)
-                if K > 1:
+            if (p.exchange or p.replace) and c in (0, chunks - 1):
+                if p.exchange:
+                    self._try_exchange(best)
+                if p.replace and K > 1:
                     self._try_replace(best)
                     if c == chunks - 1:
                         self._try_replace(best, pairs=True)
@@ -837,23 +844,48 @@ class ParticleFilter:
 
     def _multistart(self, k: int, T: np.ndarray, n_draws: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Candidates (M, K, 4, 4) for object k in scene T (K, 4, 4) and their log-likelihoods (M,):
-        `n_draws` (default oversample x particles) from the initial proposal, plus canonical poses (`canonical_poses`) at each of the
-        distinct `start_points`, each ICP-refined (object k only).
+        `n_draws` (default oversample x particles) from the initial proposal, plus canonical poses
+        (`canonical_poses`) at each of the distinct `start_points`, each ICP-refined (object k
+        only), all drawn with the current proposal weights.
         Rough draws score alike wherever they land; only fitted poses tell a mug's place from a
         box's, so every place competes on locally fitted poses and the greedy per-object search
         does not settle in the first basin its particles find."""
+        return self._multistarts([(k, T, n_draws, None)])[0][:2]
+
+    def _multistarts(self, jobs: Sequence[tuple]) -> list[tuple[np.ndarray, np.ndarray, np.ndarray | None]]:
+        """`_multistart` of several jobs (object k, scene T, n_draws, placed) at once: each job's
+        proposals drawn in turn, preferring the points its `placed` objects (None: the current
+        weights) leave unexplained (`_explain_away`), then every job's scoring and ICP in one batch
+        (one ICP call per object), so the result is the jobs' one by one, in fewer device calls.
+        Returns per job (candidates, log-likelihoods, its proposal weights)."""
         p = self.params
-        cand = np.repeat(T[None], p.oversample * p.particles if n_draws is None else n_draws, axis=0)
-        cand[:, k] = self.propose(k, len(cand))
-        lw = self._constrained(cand, self.scorer(cand))
-        poses = [self.canonical_poses(k, cells) for cells in self.start_points(k)]
-        if poses:
-            refined = np.repeat(T[None], sum(len(x) for x in poses), axis=0)
-            refined[:, k] = np.concatenate(poses)
-            refined = self.coarse_icp(refined, iterations=10, max_distance=p.icp_max_distance, movable=[k])
-            cand = np.concatenate([cand, refined])
-            lw = np.concatenate([lw, self._constrained(refined, self.scorer(refined))])
-        return cand, lw
+        draws, fits, fg_ps = [], [], []
+        for k, T, n_draws, placed in jobs:
+            if placed is not None:
+                self._explain_away(T, placed)
+            fg_ps.append(self._fg_p)
+            cand = np.repeat(T[None], p.oversample * p.particles if n_draws is None else n_draws, axis=0)
+            cand[:, k] = self.propose(k, len(cand))
+            poses = [self.canonical_poses(k, cells) for cells in self.start_points(k)]
+            fit = np.repeat(T[None], sum(len(x) for x in poses), axis=0)
+            if poses:
+                fit[:, k] = np.concatenate(poses)
+            draws.append(cand), fits.append(fit)
+        for k in dict.fromkeys(job[0] for job in jobs):  # fitted: one ICP call per object
+            mine = [j for j, job in enumerate(jobs) if job[0] == k and len(fits[j])]
+            if mine:
+                done = self.coarse_icp(np.concatenate([fits[j] for j in mine]), iterations=10,
+                                       max_distance=p.icp_max_distance, movable=[k])
+                for j, part in zip(mine, np.split(done, np.cumsum([len(fits[j]) for j in mine])[:-1])):
+                    fits[j] = part
+        # every job's draws, then its fits: scored in one batch, each part constrained on its own
+        parts = [x for pair in zip(draws, fits) for x in pair]
+        ends = np.cumsum([len(x) for x in parts])
+        slices = [slice(int(e - len(x)), int(e)) for e, x in zip(ends, parts)]
+        allc = np.concatenate(parts)
+        lw = self._constrained(allc, self.scorer(allc), [sl for sl in slices if sl.stop > sl.start])
+        return [(allc[slices[2 * j].start:slices[2 * j + 1].stop], lw[slices[2 * j].start:slices[2 * j + 1].stop], fg_ps[j])
+                for j in range(len(jobs))]
 
     def _inject_refined(self, T: np.ndarray, lw: np.ndarray, best: list, movable) -> tuple[np.ndarray, np.ndarray]:
         """ICP the best distinct hypotheses, score them, and put them in place of the worst particles."""

@@ -232,6 +232,31 @@ def test_multistart_fits_an_object_at_its_own_points(scene):
     assert add_s(best[0], gt[0], model_points(meshes[names[0]])) < 0.015
 
 
+def test_batched_multistarts_equal_one_by_one(scene):
+    """Jobs for different objects and scenes, batched (one scoring call, one ICP call per object),
+    give exactly the candidates and scores of the same jobs run one by one from the same seed;
+    each job's proposal weights come from its own placed objects."""
+    f, names, meshes = scene
+    gt = np.stack([f.ground_truth[n].matrix for n in names])
+    params = FilterParams(particles=12, iterations=1)
+    away = [gt.copy(), gt.copy(), gt.copy()]
+    away[0][0, 0, 3] += 50.0
+    away[1][1, 0, 3] += 50.0
+    away[2][0, 0, 3] += 50.0
+    away[2][0, 1, 3] += 0.02
+    jobs = [(0, away[0], 30, [1]), (1, away[1], None, [0]), (0, away[2], 30, [])]
+    pf = ParticleFilter(meshes, names, f, np.random.default_rng(5), params, scorer=_pose_cost(gt))
+    batched = pf._multistarts(jobs)
+    pf = ParticleFilter(meshes, names, f, np.random.default_rng(5), params, scorer=_pose_cost(gt))
+    for (k, T, n, placed), (cand, lw, fg_p) in zip(jobs, batched):
+        pf._explain_away(T, placed)
+        want = pf._multistart(k, T, n)
+        np.testing.assert_array_equal(cand, want[0])
+        np.testing.assert_array_equal(lw, want[1])
+        assert (fg_p is None) == (not placed)
+    assert len(batched[1][0]) > 4 * 12 and len(batched[0][0]) > 30  # the default draws, and fits beyond the draws
+
+
 def test_annealed_lambda_leaves_the_target_effective_sample_size(scene):
     """lambda_r against the definition: the ESS at lambda is >= the target, at 1 % more it is not
     (or lambda is at the top of its range); -inf scores carry no weight."""
