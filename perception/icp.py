@@ -60,6 +60,15 @@ def _movable_mask(K: int, movable: Sequence[int] | None) -> np.ndarray:
     return mask
 
 
+def _movable_masks(B: int, K: int, movable) -> np.ndarray:
+    """(B, K) bool: `movable` as indices for every scene (None: all), or a (B, K) bool mask."""
+    if isinstance(movable, np.ndarray) and movable.dtype == bool:
+        if movable.shape != (B, K):
+            raise ValueError(f"a movable mask must be ({B}, {K}), got {movable.shape}")
+        return movable
+    return np.broadcast_to(_movable_mask(K, movable), (B, K))
+
+
 def nearest_brute_force(points: np.ndarray, query: np.ndarray, max_distance: float) -> tuple[np.ndarray, np.ndarray]:
     """For each query point (M, 3), the (distance [m], index) of the nearest of `points` (S, 3)
     closer than `max_distance`, else (inf, S): `cKDTree.query(..., distance_upper_bound=)`'s answer."""
@@ -170,7 +179,8 @@ class SceneICP:
                  movable: Sequence[int] | None = None) -> np.ndarray:
         """Refined poses of scenes T (B, K, 4, 4) or one scene (K, 4, 4), T_camera_object [m],
         float64 of T's shape. `iterations` steps with correspondences within `max_distance` [m]
-        shrinking to a quarter of it; only the `movable` objects (indices, default all) move; a
+        shrinking to a quarter of it; only the `movable` objects (indices, default all, or per
+        scene a (B, K) bool mask) move; a
         scene with fewer than 10 observed points within `max_distance` of its objects' bounding
         spheres comes back unchanged."""
         T = np.array(T, dtype=np.float64)
@@ -179,7 +189,7 @@ class SceneICP:
             T = T[None]
         if T.ndim != 4 or T.shape[1:] != (self.K, 4, 4):
             raise ValueError(f"T must be (B, {self.K}, 4, 4) or ({self.K}, 4, 4), got {T.shape}")
-        mov = _movable_mask(self.K, movable)
+        mov = _movable_masks(len(T), self.K, movable)
         if len(T) and int(iterations) > 0 and len(self.observed) and mov.any():
             run = self._run_warp if self.backend == "warp" else self._run_kdtree
             T = run(T, int(iterations), float(max_distance), mov)
@@ -197,8 +207,8 @@ class SceneICP:
         obs, owner = self.observed, self._owner
         # only points within reach of a movable object can move one (the others may still claim
         # them: every object's samples are in the tree), so the rest are not queried at all
-        centres = T[:, mov][:, :, :3, 3]  # (B, K_movable, 3)
-        near = np.min(np.linalg.norm(obs[None, :, None] - centres[:, None], axis=3) - self.radii[mov], axis=2)
+        reach = np.linalg.norm(obs[None, :, None] - T[:, None, :, :3, 3], axis=3) - self.radii  # (B, N, K)
+        near = np.min(np.where(mov[:, None], reach, np.inf), axis=2)
         keep = near < max_distance  # (B, N)
         active = np.flatnonzero(keep.sum(axis=1) >= MIN_KEPT)
         kept = [np.flatnonzero(keep[b]) for b in range(B)]
@@ -227,7 +237,7 @@ class SceneICP:
             rhs = -np.einsum("ij,ij->i", src - dst, nn)
             order = np.argsort(gid, kind="stable")
             groups, first, m = np.unique(gid[order], return_index=True, return_counts=True)
-            step = (m >= MIN_ROWS) & mov[groups % K]
+            step = (m >= MIN_ROWS) & mov[groups // K, groups % K]
             if not step.any():
                 continue
             A, rhs = A[order], rhs[order]
@@ -258,7 +268,6 @@ class SceneICP:
         self._obs = wp.array(self.observed.astype(np.float32), dtype=wp.vec3, device=dev)
         starts = np.concatenate([[0], np.cumsum([len(p) for p in self.points])]).astype(np.int32)
         self._starts = wp.array(starts, dtype=wp.int32, device=dev)
-        self._movable = wp.zeros(self.K, dtype=wp.int32, device=dev)
         self._cap = 0
         self._graphs: dict[tuple, object] = {}
 
@@ -276,6 +285,7 @@ class SceneICP:
         self._H = wp.zeros((B, K), dtype=wp.spatial_matrixd, device=dev)
         self._g = wp.zeros((B, K), dtype=wp.spatial_vectord, device=dev)
         self._count = wp.zeros((B, K), dtype=wp.int32, device=dev)
+        self._movable = wp.zeros((B, K), dtype=wp.int32, device=dev)
         if dev.is_cuda:
             self._R_host = wp.zeros((B, K), dtype=wp.mat33d, device="cpu", pinned=True)
             self._t_host = wp.zeros((B, K), dtype=wp.vec3d, device="cpu", pinned=True)
@@ -319,7 +329,9 @@ class SceneICP:
         self._t_host.numpy()[:n] = T[:, :, :3, 3]
         self._R_host.numpy()[n:B] = T[-1, :, :3, :3]
         self._t_host.numpy()[n:B] = T[-1, :, :3, 3]
-        self._movable.assign(mov.astype(np.int32))
+        mask = np.zeros((self._cap, K), dtype=np.int32)
+        mask[:n], mask[n:B] = mov, mov[-1]
+        self._movable.assign(mask)
         if dev.is_cuda:
             wp.copy(self._R, self._R_host, count=B * K)
             wp.copy(self._t, self._t_host, count=B * K)

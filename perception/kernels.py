@@ -881,7 +881,7 @@ def exp_so3d(w: wp.vec3d) -> wp.mat33d:
 
 @wp.kernel
 def icp_solve_update(
-    movable: wp.array(dtype=wp.int32),
+    movable: wp.array2d(dtype=wp.int32),
     min_rows: int,
     H: wp.array2d(dtype=wp.spatial_matrixd),
     g: wp.array2d(dtype=wp.spatial_vectord),
@@ -889,7 +889,7 @@ def icp_solve_update(
     R: wp.array2d(dtype=wp.mat33d),
     t: wp.array2d(dtype=wp.vec3d),
 ):
-    """Per (scene b, object k): if k is movable and has >= min_rows correspondences, solve
+    """Per (scene b, object k): if k is movable in b and has >= min_rows correspondences, solve
     (H + 1e-6 m I) x = g and step R <- exp(x[:3]) R, t <- t + x[3:] (the step is about the centre
     t). Clears H, g, count for the next iteration's sums (so no separate clearing launch)."""
     b, k = wp.tid()
@@ -899,7 +899,7 @@ def icp_solve_update(
     H[b, k] = wp.spatial_matrixd()
     g[b, k] = wp.spatial_vectord()
     count[b, k] = 0
-    if movable[k] == 0 or m < min_rows:
+    if movable[b, k] == 0 or m < min_rows:
         return
     reg = wp.float64(1.0e-6) * wp.float64(m)
     for d in range(6):

@@ -203,3 +203,20 @@ def test_padded_batches_give_the_unpadded_answers(small):
     for B in (3, 1, 2):
         np.testing.assert_allclose(padded(T0[:B], iterations=10), plain(T0[:B], iterations=10), atol=1e-12)
     assert padded._cap >= 16 > plain._cap
+
+
+@pytest.mark.parametrize("backend", ["warp", "kdtree"])
+def test_per_scene_movable_masks(small, backend):
+    """A (B, K) mask moves each scene's own objects: the answer of each scene called alone with
+    its indices; a scene with nothing movable stays."""
+    pts, nrm, radii, obs, T, T0, ref = small
+    icp = SceneICP(pts, nrm, radii, obs, device="cpu", backend=backend)
+    mask = np.array([[True, False, False], [False, True, True], [False, False, False]])
+    out = icp(T0, iterations=10, movable=mask)
+    for b in range(3):
+        want = icp(T0[b], iterations=10, movable=list(np.flatnonzero(mask[b])))
+        np.testing.assert_allclose(out[b], want, atol=1e-12)
+        np.testing.assert_array_equal(out[b, ~mask[b]], T0[b, ~mask[b]])
+    assert _errors(out[0, :1], T0[0, :1])[0].max() > 1e-4  # the movable ones did move
+    with pytest.raises(ValueError, match="mask"):
+        icp(T0, movable=mask[:2])
