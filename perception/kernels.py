@@ -585,7 +585,7 @@ def fill_uint64(value: wp.uint64, out: wp.array2d(dtype=wp.uint64)):
 def scene_violation(
     R: wp.array2d(dtype=wp.mat33),
     t: wp.array2d(dtype=wp.vec3),
-    active: wp.array(dtype=wp.int32),
+    active: wp.array2d(dtype=wp.int32),
     radius: wp.array(dtype=float),
     hull: wp.array(dtype=wp.vec3),
     hull_start: wp.array(dtype=wp.int32),
@@ -608,13 +608,13 @@ def scene_violation(
     out: wp.array2d(dtype=float),
 ):
     """Per (particle p, object a), the worst violation [m] of object a in scene p (0 if a is not
-    active): 1 if its centre projects out of the image or less than `min_visible` of its
+    active in p, active (P, K)): 1 if its centre projects out of the image or less than `min_visible` of its
     camera-facing probe points escape hiding behind the observed `depth` (H, W) [m] (more than
     1.5 cm in front); else the deepest sinking into the plane (n . x + d = 0) of its hull points,
     or of another active object's probe points into a's nearest-voxel SDF grid (flat, C order).
     R, t (P, K): T_camera_object rotations and translations. One thread per entry: no atomics."""
     p, a = wp.tid()
-    if active[a] == 0:
+    if active[p, a] == 0:
         out[p, a] = 0.0
         return
     height = depth.shape[0]
@@ -652,8 +652,8 @@ def scene_violation(
     org = sdf_origin[a]
     pitch = sdf_pitch[a]
     base = sdf_start[a]
-    for b in range(active.shape[0]):
-        if b != a and active[b] != 0:
+    for b in range(active.shape[1]):
+        if b != a and active[p, b] != 0:
             tb = t[p, b]
             if wp.length(ta - tb) < radius[a] + radius[b]:
                 Rb = R[p, b]

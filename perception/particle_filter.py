@@ -57,6 +57,15 @@ from perception.support import SupportPlane, depth_points, fit_support_plane
 
 Scorer = Callable[[np.ndarray], np.ndarray]
 
+# An object is parked out of view (not placed yet, or taken out to be searched again) by moving it
+# PARK metres along the camera's x axis: it then renders nothing, and no constraint applies to it.
+PARK = 50.0
+
+
+def parked(T: np.ndarray) -> np.ndarray:
+    """(P, K) bool: which objects of scenes T (P, K, 4, 4) are parked out of view."""
+    return np.asarray(T)[:, :, 0, 3] > 0.5 * PARK
+
 
 @dataclass(frozen=True)
 class FilterParams:
@@ -239,7 +248,6 @@ class ConstraintKernel:
         self.scalars = [float(k.fx), float(k.fy), float(k.cx), float(k.cy), wp.vec3(*plane.normal.astype(np.float32)),
                         float(plane.offset), float(min_visible)]
         self.K = K
-        self._active = wp.zeros(K, dtype=wp.int32, device=dev)
         self._cap = 0
         self.staged = dev.is_cuda  # poses through pinned host buffers and copies (the CPU reads them in place)
 
@@ -249,29 +257,33 @@ class ConstraintKernel:
         self._R = wp.zeros((P, K), dtype=wp.mat33, device=dev)
         self._t = wp.zeros((P, K), dtype=wp.vec3, device=dev)
         self._out = wp.zeros((P, K), dtype=float, device=dev)
+        self._active = wp.zeros((P, K), dtype=wp.int32, device=dev)
         pinned = dev.is_cuda
+        self._active_host = wp.zeros((P, K), dtype=wp.int32, device="cpu", pinned=pinned)
         self._R_host = wp.zeros((P, K), dtype=wp.mat33, device="cpu", pinned=pinned)
         self._t_host = wp.zeros((P, K), dtype=wp.vec3, device="cpu", pinned=pinned)
         self._out_host = wp.zeros((P, K), dtype=float, device="cpu", pinned=pinned)
 
-    def __call__(self, T: np.ndarray, active: Sequence[bool]) -> np.ndarray:
-        """Worst violation [m] per scene (P,) of poses T (P, K, 4, 4), before the tolerance."""
+    def __call__(self, T: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """Worst violation [m] per scene (P,) of poses T (P, K, 4, 4), before the tolerance, of
+        the objects `active` (P, K) bool in each scene."""
         wp = self.wp
         P = len(T)
         if P > self._cap:
             self._grow(max(P, 2 * self._cap))
         self._R_host.numpy()[:P] = T[:, :, :3, :3]
         self._t_host.numpy()[:P] = T[:, :, :3, 3]
-        self._active.assign(np.asarray(active, dtype=np.int32))
-        R, t, out = self._R[:P], self._t[:P], self._out[:P]
+        self._active_host.numpy()[:P] = active
+        R, t, act, out = self._R[:P], self._t[:P], self._active[:P], self._out[:P]
         if not self.staged:
-            R, t = self._R_host[:P], self._t_host[:P]
+            R, t, act = self._R_host[:P], self._t_host[:P], self._active_host[:P]
         else:
             wp.copy(self._R, self._R_host, count=P * self.K)
             wp.copy(self._t, self._t_host, count=P * self.K)
+            wp.copy(self._active, self._active_host, count=P * self.K)
         from perception import kernels
 
-        wp.launch(kernels.scene_violation, dim=(P, self.K), inputs=[R, t, self._active, *self.consts, *self.scalars],
+        wp.launch(kernels.scene_violation, dim=(P, self.K), inputs=[R, t, act, *self.consts, *self.scalars],
                   outputs=[out], device=self.device)
         host = None if self.staged else out.numpy()
         if host is None:
@@ -449,7 +461,6 @@ class ParticleFilter:
         self.cluster_centres = np.array([cells[labels == c].mean(axis=0) for c in np.unique(labels[keep])])
         self.fg_points = fg
         self._fg_p = None  # sampling probabilities of fg_cells (None: uniform)
-        self._active = [True] * len(self.priors)  # objects not parked out of view
 
     def _explain_away(self, T: np.ndarray, placed: Sequence[int]) -> None:
         """Make proposals prefer the points above the table that the `placed` objects of scene T
@@ -537,9 +548,11 @@ class ParticleFilter:
 
     def violation(self, T: np.ndarray) -> np.ndarray:
         """Worst penetration beyond tolerance [m] per particle (P,): into the table or between
-        objects, or 1 for an object out of view or hidden (the Warp kernel; `violation_reference`
-        is the NumPy original it is tested against)."""
-        worst = self.constraint_kernel(np.asarray(T), self._active)
+        objects, or 1 for an object out of view or hidden; objects parked out of view (`parked`)
+        are exempt (the Warp kernel; `violation_reference` is the NumPy original it is tested
+        against)."""
+        T = np.asarray(T)
+        worst = self.constraint_kernel(T, ~parked(T))
         return np.maximum(worst - self.params.penetration, 0.0)
 
     def violation_reference(self, T: np.ndarray) -> np.ndarray:
@@ -548,24 +561,24 @@ class ParticleFilter:
         worst = np.zeros(P)
         nrm = self.plane.normal
         kin = self.frame.intrinsics
+        active = ~parked(T)
         for k, prior in enumerate(self.priors):
-            if not self._active[k]:
-                continue
             # the expected objects are in view: the centre projects into the image
             c = T[:, k, :3, 3]
             z = np.maximum(c[:, 2], 1e-6)
             u, v = kin.fx * c[:, 0] / z + kin.cx, kin.fy * c[:, 1] / z + kin.cy
             out = (c[:, 2] <= 0) | (u < 0) | (u > kin.width) | (v < 0) | (v > kin.height)
-            worst = np.where(out, np.maximum(worst, 1.0), worst)
-            worst = np.where(self._visible_fraction(k, T[:, k]) < self.params.min_visible, np.maximum(worst, 1.0), worst)
+            bad = out | (self._visible_fraction(k, T[:, k]) < self.params.min_visible)
             hull = np.einsum("pij,hj->phi", T[:, k, :3, :3], prior.hull) + T[:, k, None, :3, 3]
-            worst = np.maximum(worst, -(hull @ nrm + self.plane.offset).min(axis=1))
+            sink = -(hull @ nrm + self.plane.offset).min(axis=1)
+            worst = np.where(active[:, k], np.maximum(worst, np.maximum(np.where(bad, 1.0, 0.0), sink)), worst)
         for a in range(K):
             for b in range(K):
-                if a == b or not (self._active[a] and self._active[b]):
+                if a == b:
                     continue
                 ra, rb = self.priors[a].radius, self.priors[b].radius
                 near = np.linalg.norm(T[:, a, :3, 3] - T[:, b, :3, 3], axis=1) < ra + rb
+                near &= active[:, a] & active[:, b]
                 if not np.any(near):
                     continue
                 Ta, Tb = T[near, a], T[near, b]
@@ -592,10 +605,10 @@ class ParticleFilter:
         seen = counted & (d > x[..., 2] - 0.015)
         return seen.sum(axis=1) / np.maximum(counted.sum(axis=1), 1)
 
-    def _constrained(self, T: np.ndarray, lw: np.ndarray, parts: Sequence[slice] | None = None) -> np.ndarray:
+    def _constrained(self, T: np.ndarray, lw: np.ndarray, parts: Sequence | None = None) -> np.ndarray:
         """lw with the infeasible scenes of T at -inf, or, where all of them are infeasible, lowered
-        by 1e6 per metre of violation (so that they still rank); with `parts`, each slice of the
-        batch on its own (one kernel call for all)."""
+        by 1e6 per metre of violation (so that they still rank); with `parts` (slices or index
+        arrays), each part of the batch on its own (one kernel call for all)."""
         if not self.params.constraints:
             return lw
         v = self.violation(T)
@@ -739,19 +752,17 @@ class ParticleFilter:
         n_search = int(round(N * p.search_fraction)) if K > 1 else 0
         trace: list[float] = []
         T = np.tile(np.eye(4), (P, K, 1, 1))
-        T[:, :, 0, 3] = 50.0 + 10.0 * np.arange(K)  # far outside the view: renders and touches nothing
+        T[:, :, 0, 3] = PARK + 10.0 * np.arange(K)  # parked: renders and touches nothing
         T[:, :, 2, 3] = 1.0
         best: list = [T[0].copy(), -np.inf]
         if n_search:
             per = [n_search // K + (1 if k < n_search % K else 0) for k in range(K)]
-            self._active = [False] * K
             # largest first: a small object placed first fits inside a large one's points
             order = sorted(range(K), key=lambda j: -self.priors[j].radius)
             bests = [best]
             beam = max(1, min(p.beam, P // 8))
             for step, k in enumerate(order):
                 placed = order[:step]
-                self._active[k] = True
                 # every kept partial scene proposes object k
                 out = self._multistarts([(k, b[0], p.oversample * P // len(bests), placed) for b in bests])
                 cands, lws, fg_ps = zip(*out)
@@ -768,7 +779,6 @@ class ParticleFilter:
             T = self.initial_particles()
         stages["search"] = time.perf_counter() - t0
         self._fg_p = None
-        self._active = [True] * K
         # joint stage: every object diffused in turn, from the per-object particle sets
         lw = self._constrained(T, self.scorer(T))
         i = int(np.argmax(lw))
@@ -856,7 +866,7 @@ class ParticleFilter:
         """`_multistart` of several jobs (object k, scene T, n_draws, placed) at once: each job's
         proposals drawn in turn, preferring the points its `placed` objects (None: the current
         weights) leave unexplained (`_explain_away`), then every job's scoring and ICP in one batch
-        (one ICP call per object), so the result is the jobs' one by one, in fewer device calls.
+        (one call each), so the result is the jobs' one by one, in fewer device calls.
         Returns per job (candidates, log-likelihoods, its proposal weights)."""
         p = self.params
         draws, fits, fg_ps = [], [], []
@@ -871,13 +881,12 @@ class ParticleFilter:
             if poses:
                 fit[:, k] = np.concatenate(poses)
             draws.append(cand), fits.append(fit)
-        for k in dict.fromkeys(job[0] for job in jobs):  # fitted: one ICP call per object
-            mine = [j for j, job in enumerate(jobs) if job[0] == k and len(fits[j])]
-            if mine:
-                done = self.coarse_icp(np.concatenate([fits[j] for j in mine]), iterations=10,
-                                       max_distance=p.icp_max_distance, movable=[k])
-                for j, part in zip(mine, np.split(done, np.cumsum([len(fits[j]) for j in mine])[:-1])):
-                    fits[j] = part
+        sizes = [len(x) for x in fits]
+        if sum(sizes):  # every job's fits in one ICP call, each moving its own object only
+            mask = np.zeros((sum(sizes), len(self.priors)), dtype=bool)
+            mask[np.arange(sum(sizes)), np.repeat([job[0] for job in jobs], sizes)] = True
+            done = self.coarse_icp(np.concatenate(fits), iterations=10, max_distance=p.icp_max_distance, movable=mask)
+            fits = np.split(done, np.cumsum(sizes)[:-1])
         # every job's draws, then its fits: scored in one batch, each part constrained on its own
         parts = [x for pair in zip(draws, fits) for x in pair]
         ends = np.cumsum([len(x) for x in parts])
@@ -925,19 +934,15 @@ class ParticleFilter:
                     other = b if k == a else a
                     cand = np.repeat(T[None], M, axis=0)
                     if step == 0:
-                        cand[:, other, 0, 3] += 50.0  # park the partner out of view while placing the first
-                        self._active[other] = False
+                        cand[:, other, 0, 3] += PARK  # park the partner out of view while placing the first
                         bottom = max(bottom, 0.0)
                     elif bottom > 0.01:  # a stacked place: on top of the first
                         bottom = self._bottom_top(first, T)[1]
                     cand[:, k] = self.propose(k, M, at=at, bottom=bottom)
                     sc = self._constrained(cand, self.scorer(cand))
-                    self._active[other] = True
                     top = np.argsort(-sc)[:3]
                     refined = self.icp(cand[top], movable=[k], iterations=10)
-                    self._active[other] = step > 0
                     sr = self._constrained(refined, self.scorer(refined))
-                    self._active[other] = True
                     T = refined[int(np.argmax(sr))]  # at step 0 the partner is still parked: it moves next
                 T = self.icp(T, movable=[a, b])
                 sc = float(self._constrained(T[None], self.scorer(T[None]))[0])
@@ -978,9 +983,7 @@ class ParticleFilter:
         pos = q + ray * (rng.uniform(0.2, 0.8, size=M) * prior.radius)[:, None] + rng.normal(size=(M, 3)) * 0.005
         cand = np.repeat(T[None], M, axis=0)
         cand[:, k] = self._orient(k, pos, seed_height=self.plane.height(q))
-        for j in park:
-            cand[:, j, 0, 3] += 50.0
-            self._active[j] = False
+        cand[:, list(park), 0, 3] += PARK
         sc = self._constrained(cand, self.scorer(cand))
         if park:  # no ICP yet: the parked partner's points would pull object k back onto them
             out = cand[int(np.argmax(sc))].copy()
@@ -988,9 +991,7 @@ class ParticleFilter:
             refined = self.icp(cand[np.argsort(-sc)[:3]], movable=[k], iterations=10)
             sr = self._constrained(refined, self.scorer(refined))
             out = refined[int(np.argmax(sr))]
-        for j in park:
-            self._active[j] = True
-        out[list(park), 0, 3] -= 50.0
+        out[list(park), 0, 3] -= PARK
         return out
 
     def _try_exchange(self, best: list) -> None:
@@ -1034,19 +1035,35 @@ class ParticleFilter:
             groups = [g for i, a in enumerate(by_size) for b in by_size[i + 1:]
                       if np.linalg.norm(c[a] - c[b]) < self.priors[a].radius + self.priors[b].radius
                       for g in ([a, b], [b, a])]
-        for group in groups:
-            T = best[0].copy()
-            T[group, 0, 3] += 50.0  # out of view while the points the others explain are found
-            for n, k in enumerate(group):
-                self._explain_away(T, [j for j in range(K) if j not in group[n:]])
-                cand, lw = self._multistart(k, T)
-                T = cand[int(np.argmax(lw))]
+        # all groups searched at once from the same scene (batched device calls) and tested in
+        # order; once a kept one has moved an object by more than 1 cm, the groups after it are
+        # searched again from the new scene (a smaller change, ICP's, leaves their searches valid)
+        while groups:
+            base = best[0]
+            Ts = []
+            for group in groups:
+                T = best[0].copy()
+                T[group, 0, 3] += PARK  # out of view while the points the others explain are found
+                Ts.append(T)
+            for n in range(max(len(g) for g in groups)):
+                live = [i for i, g in enumerate(groups) if n < len(g)]
+                out = self._multistarts([(groups[i][n], Ts[i], None, [j for j in range(K) if j not in groups[i][n:]])
+                                         for i in live])
+                for i, (cand, lw, _) in zip(live, out):
+                    Ts[i] = cand[int(np.argmax(lw))]
             self._fg_p = None
-            T = np.stack([T, self.icp(T)])
-            sc = self._constrained(T, self.scorer(T))
-            j = int(np.argmax(sc))
-            if sc[j] > best[1]:
-                best[0], best[1] = T[j].copy(), float(sc[j])
+            T = np.concatenate([np.stack(Ts), self.icp(np.stack(Ts))])  # each group: as found, and ICP'd
+            G = len(groups)
+            sc = self._constrained(T, self.scorer(T), [np.array([i, G + i]) for i in range(G)])
+            rest = []
+            for i in range(G):
+                j = i if sc[i] >= sc[G + i] else G + i
+                if sc[j] > best[1]:
+                    best[0], best[1] = T[j].copy(), float(sc[j])
+                    if np.max(np.linalg.norm(T[j, :, :3, 3] - base[:, :3, 3], axis=1)) > 0.01:
+                        rest = groups[i + 1:]
+                        break
+            groups = rest
 
     def _try_move(self, best: list, move: Sequence) -> None:
         """Apply the re-seedings (object, cells, parked objects) of `move` to best = [T, score] in

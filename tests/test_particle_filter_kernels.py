@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from perception.frames import load_meshes
-from perception.particle_filter import FilterParams, ParticleFilter, exp_so3
+from perception.particle_filter import PARK, FilterParams, ParticleFilter, exp_so3, parked
 from perception.synthetic import PRIMESENSE, synthetic_frame
 
 
@@ -29,22 +29,30 @@ def _random_scenes(gt, rng, P=400):
     return T
 
 
-@pytest.mark.parametrize("active,staged", [((True, True, True), False), ((True, False, True), False),
-                                           ((True, True, True), True)])
-def test_constraint_kernel_matches_the_numpy_reference(pf, active, staged):
-    """staged: the CUDA path's host staging buffers and copies, exercised on the CPU device."""
+@pytest.mark.parametrize("park,staged", [(False, False), (True, False), (True, True)])
+def test_constraint_kernel_matches_the_numpy_reference(pf, park, staged):
+    """park: some scenes with an object parked out of view (exempt from every constraint, its
+    own and the others' against it); staged: the CUDA path's host staging buffers and copies,
+    exercised on the CPU device."""
     pf, gt = pf
     T = _random_scenes(gt, np.random.default_rng(5))
-    pf._active = list(active)
+    if park:
+        T[::3, 1, 0, 3] += PARK
+        T[1::7, 0, 0, 3] += PARK
+        assert parked(T).any(axis=1).mean() > 0.3
     pf.constraint_kernel.staged = staged
     fast, ref = pf.violation(T[:150]), pf.violation_reference(T[:150])  # a smaller batch first: buffers grow
     fast, ref = np.concatenate([fast, pf.violation(T[150:])]), np.concatenate([ref, pf.violation_reference(T[150:])])
-    pf._active, pf.constraint_kernel.staged = [True] * 3, False
+    pf.constraint_kernel.staged = False
     # every kind of outcome occurs: feasible, penetration depths, and the 1.0 of out-of-view/hidden
     assert np.mean(ref == 0) > 0.05 and np.mean((ref > 0) & (ref < 0.9)) > 0.05 and np.mean(ref > 0.9) > 0.05
     # float32 on the device against float64: a rounding tie may flip a voxel or a probe, nothing more
     close = np.abs(fast - ref) < 2e-4
     assert close.mean() > 0.98, np.abs(fast - ref).max()
+    if park:  # a parked object is exempt: the same scenes with it parked elsewhere score the same
+        moved = T.copy()
+        moved[:, :, 1, 3] += 3.0 * parked(T)
+        np.testing.assert_array_equal(pf.violation(moved), fast)
 
 
 def test_the_estimator_runs_with_only_numpy_scipy_warp_and_trimesh():
