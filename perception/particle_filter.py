@@ -92,7 +92,9 @@ class FilterParams:
     exchange: test re-seeding each object at each cluster of points the estimate leaves unexplained
     (the assignment exchange, with the pair swaps);
     replace: test searching each object (last also each pair of neighbours) afresh with the others
-    in place (the leave-one-out and leave-two-out moves).
+    in place (the leave-one-out and leave-two-out moves);
+    score_batch: the most scenes one likelihood call scores (the moves batch thousands; a larger
+    batch is split; at least `particles`).
     """
 
     particles: int = 625
@@ -123,6 +125,7 @@ class FilterParams:
     beam: int = 5
     icp_iterations: int = 30
     icp_max_distance: float = 0.02
+    score_batch: int = 2048
 
     def __post_init__(self) -> None:
         if self.particles < 2 or self.iterations < 1:
@@ -416,7 +419,8 @@ class ParticleFilter:
             res = params.resolution
             if res is None:
                 res = 1.0 / max(1, int(round(frame.intrinsics.fx / params.focal)))
-            scorer = RenderScorer(models, self.names, frame, self.plane, params.particles, res, device)
+            scorer = RenderScorer(models, self.names, frame, self.plane, max(params.particles, params.score_batch),
+                                  res, device)
         self.scorer = scorer
         dev = scorer.likelihood.device.alias if isinstance(scorer, RenderScorer) else device
         self.constraint_kernel = ConstraintKernel(self.priors, self.plane, frame, params.min_visible, str(dev))
@@ -917,37 +921,33 @@ class ParticleFilter:
     def _try_swaps(self, best: list) -> None:
         """For each pair of objects, exchange their places, search each one's orientation there
         (resting on a face: the one taking the lower place on the table, the other on top of it if
-        its place was stacked), ICP both, and keep the exchange if it scores better."""
-        K = len(self.names)
+        its place was stacked), ICP both, and keep the exchange if it scores better (`_try_moves`)."""
         M = self.params.particles
-        for a in range(K):
-            for b in range(a + 1, K):
-                T = best[0].copy()
-                ca, cb = T[a, :3, 3].copy(), T[b, :3, 3].copy()
-                (ba, _), (bb, _) = self._bottom_top(a, T), self._bottom_top(b, T)
-                # (object, its new place, that place's old bottom height), lower place first
-                moves = [(a, cb, bb), (b, ca, ba)]
-                if ba < bb:
-                    moves.reverse()
-                first = moves[0][0]
-                for step, (k, at, bottom) in enumerate(moves):
-                    other = b if k == a else a
-                    cand = np.repeat(T[None], M, axis=0)
-                    if step == 0:
-                        cand[:, other, 0, 3] += PARK  # park the partner out of view while placing the first
-                        bottom = max(bottom, 0.0)
-                    elif bottom > 0.01:  # a stacked place: on top of the first
-                        bottom = self._bottom_top(first, T)[1]
-                    cand[:, k] = self.propose(k, M, at=at, bottom=bottom)
-                    sc = self._constrained(cand, self.scorer(cand))
-                    top = np.argsort(-sc)[:3]
-                    refined = self.icp(cand[top], movable=[k], iterations=10)
-                    sr = self._constrained(refined, self.scorer(refined))
-                    T = refined[int(np.argmax(sr))]  # at step 0 the partner is still parked: it moves next
-                T = self.icp(T, movable=[a, b])
-                sc = float(self._constrained(T[None], self.scorer(T[None]))[0])
-                if sc > best[1]:
-                    best[0], best[1] = T, sc
+
+        def pair_swap(T: np.ndarray, a: int, b: int) -> tuple[list, list]:
+            (ba, _), (bb, _) = self._bottom_top(a, T), self._bottom_top(b, T)
+            # (object, its new place, that place's old bottom height), lower place first
+            moves = [(a, T[b, :3, 3].copy(), bb), (b, T[a, :3, 3].copy(), ba)]
+            if ba < bb:
+                moves.reverse()
+            (k0, at0, bottom0), (k1, at1, bottom1) = moves
+
+            def first(T):  # the partner parked out of view while the first takes its place
+                cand = np.repeat(T[None], M, axis=0)
+                cand[:, k1, 0, 3] += PARK
+                cand[:, k0] = self.propose(k0, M, at=at0, bottom=max(bottom0, 0.0))
+                return cand, k0, True, []
+
+            def second(T):  # the parked partner to the first's old place: on top of it if stacked
+                bottom = self._bottom_top(k0, T)[1] if bottom1 > 0.01 else bottom1
+                cand = np.repeat(T[None], M, axis=0)
+                cand[:, k1] = self.propose(k1, M, at=at1, bottom=bottom)
+                return cand, k1, True, []
+
+            return [first, second], [a, b]
+
+        K = len(self.names)
+        self._try_moves(best, lambda T: [pair_swap(T, a, b) for a in range(K) for b in range(a + 1, K)])
 
     def unexplained_clusters(self, T: np.ndarray, min_cells: int = 20, max_clusters: int = 3) -> list:
         """The largest (up to `max_clusters`) connected clusters of at least `min_cells` foreground
@@ -971,11 +971,10 @@ class ParticleFilter:
         d, j = cKDTree(np.concatenate(surf)).query(self.fg_cells, k=1)
         return d, owner[j]
 
-    def _seed_over(self, k: int, cells: np.ndarray, T: np.ndarray, park: Sequence[int] = ()) -> np.ndarray:
-        """Re-seed object k of scene T (K, 4, 4) over the observed `cells` (n, 3) [m] (particles
-        proposals, oversampled while `park` objects are out of view), pushed back along the ray,
-        resting or free; ICP the 3 best (object k only, unless some are parked) and return the best
-        scene (K, 4, 4)."""
+    def _seed_candidates(self, k: int, cells: np.ndarray, T: np.ndarray, park: Sequence[int] = ()) -> np.ndarray:
+        """Scenes (M, K, 4, 4): object k of scene T (K, 4, 4) re-seeded over the observed `cells`
+        (n, 3) [m] (particles proposals, oversampled while `park` objects are parked out of view),
+        pushed back along the ray, resting or free."""
         M, rng, prior = self.params.particles * (self.params.oversample if park else 1), self.rng, self.priors[k]
         q = cells[rng.integers(len(cells), size=M)]
         q[: M // 5] = cells.mean(axis=0)
@@ -984,40 +983,88 @@ class ParticleFilter:
         cand = np.repeat(T[None], M, axis=0)
         cand[:, k] = self._orient(k, pos, seed_height=self.plane.height(q))
         cand[:, list(park), 0, 3] += PARK
-        sc = self._constrained(cand, self.scorer(cand))
-        if park:  # no ICP yet: the parked partner's points would pull object k back onto them
-            out = cand[int(np.argmax(sc))].copy()
-        else:
-            refined = self.icp(cand[np.argsort(-sc)[:3]], movable=[k], iterations=10)
-            sr = self._constrained(refined, self.scorer(refined))
-            out = refined[int(np.argmax(sr))]
-        out[list(park), 0, 3] -= PARK
-        return out
+        return cand
 
     def _try_exchange(self, best: list) -> None:
         """The assignment exchange, on the observed points rather than the poses: for each pair of
         objects, re-seed each over the points the other explains (the first with its partner out of
         view, then the partner given it); and each object over each cluster of points no object
-        explains. ICP, and keep a move if the whole scene scores better. Undoes wrong
+        explains. ICP, and keep a move if the whole scene scores better (`_try_moves`). Undoes wrong
         object-to-region assignments of the per-object search that small diffusion cannot."""
         K = len(self.priors)
-        moves = []
-        d, own = self._owned_cells(best[0])
-        region = []  # per object: the connected cluster holding most of the points it explains
-        for k in range(K):
-            mine = (own == k) & (d < 0.01)
-            region.append(self.fg_cells[self.fg_labels == np.bincount(self.fg_labels[mine]).argmax()]
-                          if mine.sum() >= 10 else None)
-        for a in range(K):
-            for b in range(a + 1, K):
-                ca, cb = region[a], region[b]
-                if ca is not None and cb is not None:
-                    moves.append([(a, cb, [b]), (b, ca, [])])
-        for move in moves:
-            self._try_move(best, move)
-        for k in range(K):  # the clusters left unexplained once the pairs are settled
-            for cells in self.unexplained_clusters(best[0]):
-                self._try_move(best, [(k, cells, [])])
+
+        def seed(k, cells, park=()):  # no ICP while a partner is parked: its points would pull k onto them
+            return lambda T: (self._seed_candidates(k, cells, T, park), k, not park, list(park))
+
+        def moves(T: np.ndarray) -> list:
+            d, own = self._owned_cells(T)
+            region = []  # per object: the connected cluster holding most of the points it explains
+            for k in range(K):
+                mine = (own == k) & (d < 0.01)
+                region.append(self.fg_cells[self.fg_labels == np.bincount(self.fg_labels[mine]).argmax()]
+                              if mine.sum() >= 10 else None)
+            out = [([seed(a, region[b], [b]), seed(b, region[a])], None)
+                   for a in range(K) for b in range(a + 1, K) if region[a] is not None and region[b] is not None]
+            clusters = self.unexplained_clusters(T)
+            return out + [([seed(k, cells)], None) for k in range(K) for cells in clusters]
+
+        self._try_moves(best, moves)
+
+    def _try_moves(self, best: list, make_moves: Callable, rounds: int = 3) -> None:
+        """Global moves on best = [T, score], batched: `make_moves(T)` lists the moves from scene T,
+        each (steps, movable): steps, applied in turn, map a scene to (candidates (M, K, 4, 4), the
+        object k they re-place, whether to ICP the 3 best of them (object k only), the objects to
+        bring back from parking in the chosen one); the best candidate of each step goes on; then
+        ICP of `movable` (None: all) and a move is kept if its scene, with or without that ICP,
+        scores better. Every move's step n (and the final ICP) is one scoring and one ICP call for
+        all moves. Moves are tested in order; once a kept one has shifted an object by more than 1
+        cm, the moves are made afresh from the new scene (at most `rounds` times)."""
+        K = len(self.priors)
+        for _ in range(rounds):
+            base = best[0]
+            moves = make_moves(base)
+            if not moves:
+                return
+            Ts = [base.copy() for _ in moves]
+            for n in range(max(len(steps) for steps, _ in moves)):
+                live = [i for i, (steps, _) in enumerate(moves) if n < len(steps)]
+                out = [moves[i][0][n](Ts[i]) for i in live]  # (candidates, k, fit, unpark)
+                cand = np.concatenate([c for c, *_ in out])
+                ends = np.cumsum([len(c) for c, *_ in out])
+                parts = [np.arange(e - len(c), e) for e, (c, *_) in zip(ends, out)]
+                sc = self._constrained(cand, self.scorer(cand), parts)
+                picks = [part[np.argsort(-sc[part])[:3] if fit else [int(np.argmax(sc[part]))]]
+                         for part, (_, _, fit, _) in zip(parts, out)]
+                fit = [j for j, (_, _, f, _) in enumerate(out) if f]
+                if fit:  # the 3 best of every fitted step, one ICP call (each its own object), one scoring
+                    rows = np.concatenate([picks[j] for j in fit])
+                    mask = np.zeros((len(rows), K), dtype=bool)
+                    mask[np.arange(len(rows)), np.repeat([out[j][1] for j in fit], [len(picks[j]) for j in fit])] = True
+                    refined = self.icp(cand[rows], movable=mask, iterations=10)
+                    ends = np.cumsum([len(picks[j]) for j in fit])
+                    sr = self._constrained(refined, self.scorer(refined),
+                                           [np.arange(e - len(picks[j]), e) for e, j in zip(ends, fit)])
+                    for e, j in zip(ends, fit):
+                        seg = np.arange(e - len(picks[j]), e)
+                        Ts[live[j]] = refined[seg[int(np.argmax(sr[seg]))]].copy()
+                for j, i in enumerate(live):
+                    if not out[j][2]:
+                        Ts[i] = cand[picks[j][0]].copy()
+                    Ts[i][out[j][3], 0, 3] -= PARK
+            G = len(moves)
+            mask = np.stack([_movable_row(K, movable) for _, movable in moves])
+            T = np.concatenate([np.stack(Ts), self.icp(np.stack(Ts), movable=mask)])  # each: as found, and ICP'd
+            sc = self._constrained(T, self.scorer(T), [np.array([i, G + i]) for i in range(G)])
+            changed = False
+            for i in range(G):
+                j = i if sc[i] >= sc[G + i] else G + i
+                if sc[j] > best[1]:
+                    best[0], best[1] = T[j].copy(), float(sc[j])
+                    if np.max(np.linalg.norm(T[j, :, :3, 3] - base[:, :3, 3], axis=1)) > 0.01:
+                        changed = True
+                        break
+            if not changed:
+                return
 
     def _try_replace(self, best: list, pairs: bool = False) -> None:
         """Leave-one-out (and, with `pairs`, leave-two-out): each object (each pair of neighbours,
@@ -1065,18 +1112,6 @@ class ParticleFilter:
                         break
             groups = rest
 
-    def _try_move(self, best: list, move: Sequence) -> None:
-        """Apply the re-seedings (object, cells, parked objects) of `move` to best = [T, score] in
-        turn, then ICP all objects; keep the scene (with or without the ICP) if it scores better."""
-        T = best[0].copy()
-        for k, cells, park in move:
-            T = self._seed_over(k, cells, T, park)
-        T = np.stack([T, self.icp(T)])
-        sc = self._constrained(T, self.scorer(T))
-        j = int(np.argmax(sc))
-        if sc[j] > best[1]:
-            best[0], best[1] = T[j], float(sc[j])
-
     def _distinct(self, T: np.ndarray, lw: np.ndarray, best_T: np.ndarray) -> list:
         """The best scene and up to refine_top - 1 others, each 1 cm from the chosen ones."""
         cands = [best_T]
@@ -1105,6 +1140,13 @@ class ParticleFilter:
         p = self.params
         n_it = p.icp_iterations if iterations is None else iterations
         return self.scene_icp(T, iterations=n_it, max_distance=p.icp_max_distance, movable=movable)
+
+
+def _movable_row(K: int, movable: Sequence[int] | None) -> np.ndarray:
+    """(K,) bool: the `movable` objects (None: all)."""
+    row = np.zeros(K, dtype=bool)
+    row[list(range(K)) if movable is None else list(movable)] = True
+    return row
 
 
 def _groups(n: int, g: int) -> list[slice]:

@@ -165,6 +165,26 @@ def test_assignment_exchange_moves_a_misplaced_object_back_to_its_points(scene):
     assert rotation_angle(best[0][1, :3, :3], gt[1, :3, :3]) < np.radians(3)
 
 
+def test_swap_moves_two_objects_back_to_each_others_places(scene):
+    """Objects 0 and 1 at each other's places (orientations kept): the pair swap puts both back
+    (within 1.5 cm; ICP on the hand-made scorer), and a scene that is right stays as it is."""
+    f, names, meshes = scene
+    gt = np.stack([f.ground_truth[n].matrix for n in names])
+    score = _pose_cost(gt)
+    pf = ParticleFilter(meshes, names, f, np.random.default_rng(2), FilterParams(particles=200, iterations=1),
+                        scorer=score)
+    swapped = gt.copy()
+    swapped[0, :3, 3], swapped[1, :3, 3] = gt[1, :3, 3], gt[0, :3, 3]
+    best = [swapped, float(score(swapped[None])[0])]
+    pf._try_swaps(best)
+    assert best[1] > float(score(swapped[None])[0])
+    for k in (0, 1):
+        assert np.linalg.norm(best[0][k, :3, 3] - gt[k, :3, 3]) < 0.015
+    right = [gt.copy(), float(score(gt[None])[0])]
+    pf._try_swaps(right)
+    np.testing.assert_array_equal(right[0], gt)
+
+
 def test_farthest_points_are_spaced_and_cover_the_points():
     pts = np.random.default_rng(0).uniform(0, 0.3, size=(500, 3))
     idx = farthest_points(pts, 0.05, 10_000)
