@@ -776,8 +776,7 @@ class ParticleFilter:
                                                       [sl_.stop - sl_.start for sl_ in _groups(P, beam)])
                 fg_ps = [fg_ps[g] for g in src]
                 T, lw = self._anneal(T, lw, [k], per[step], 0.0, 0.6, bests, progress, trace, False, fg_ps)
-                for g, sl in enumerate(_groups(P, len(bests))):
-                    T[sl], lw[sl] = self._inject_refined(T[sl], lw[sl], bests[g], [k])
+                T, lw = self._inject_refined(T, lw, bests, [k])
             best = max(bests, key=lambda b: b[1])
         else:
             T = self.initial_particles()
@@ -796,7 +795,7 @@ class ParticleFilter:
             ca, cb = a0 + (1 - a0) * c / chunks, a0 + (1 - a0) * (c + 1) / chunks
             t1 = time.perf_counter()
             T, lw = self._anneal(T, lw, list(range(K)), n_c, ca, cb, [best], progress, trace, True)
-            T, lw = self._inject_refined(T, lw, best, None)
+            T, lw = self._inject_refined(T, lw, [best], None)
             t2 = time.perf_counter()
             stages["joint"] += t2 - t1
             if p.swaps and K > 1 and c in (0, chunks - 1):
@@ -900,17 +899,23 @@ class ParticleFilter:
         return [(allc[slices[2 * j].start:slices[2 * j + 1].stop], lw[slices[2 * j].start:slices[2 * j + 1].stop], fg_ps[j])
                 for j in range(len(jobs))]
 
-    def _inject_refined(self, T: np.ndarray, lw: np.ndarray, best: list, movable) -> tuple[np.ndarray, np.ndarray]:
-        """ICP the best distinct hypotheses, score them, and put them in place of the worst particles."""
-        cands = self._distinct(T, lw, best[0])
-        refined = self.icp(np.stack(cands), movable=movable)
-        sc = self._constrained(refined, self.scorer(refined))
-        worst = np.argsort(lw)[: len(refined)]
+    def _inject_refined(self, T: np.ndarray, lw: np.ndarray, bests: list, movable) -> tuple[np.ndarray, np.ndarray]:
+        """In each of the len(bests) populations (`_groups`) of particles T: ICP the best distinct
+        hypotheses, score them, and put them in place of the worst particles (all populations in
+        one ICP and one scoring call); each bests[g] = [T, lw] is raised where a refined one beats it."""
+        groups = _groups(len(T), len(bests))
+        cands = [np.stack(self._distinct(T[sl], lw[sl], b[0])) for sl, b in zip(groups, bests)]
+        ends = np.cumsum([len(c) for c in cands])
+        parts = [np.arange(e - len(c), e) for e, c in zip(ends, cands)]
+        refined = self.icp(np.concatenate(cands), movable=movable)
+        sc = self._constrained(refined, self.scorer(refined), parts)
         T, lw = T.copy(), lw.copy()
-        T[worst], lw[worst] = refined, sc
-        i = int(np.argmax(sc))
-        if sc[i] > best[1]:
-            best[0], best[1] = refined[i].copy(), float(sc[i])
+        for sl, part, best in zip(groups, parts, bests):
+            worst = sl.start + np.argsort(lw[sl])[: len(part)]
+            T[worst], lw[worst] = refined[part], sc[part]
+            i = part[int(np.argmax(sc[part]))]
+            if sc[i] > best[1]:
+                best[0], best[1] = refined[i].copy(), float(sc[i])
         return T, lw
 
     def _bottom_top(self, k: int, T: np.ndarray) -> tuple[float, float]:
