@@ -21,13 +21,17 @@ while their diffusion anneals. Beyond the seed:
   re-seeded over the point cluster the other explains, each object over each cluster no object
   explains); and a leave-one-out re-search of every object by the multi-start with the others in
   place (and, last, of every pair of neighbours in both orders: a flat box lifted onto what is
-  stacked on it cannot come down while its partner sits where it was);
+  stacked on it cannot come down while its partner sits where it was); the moves of a kind are
+  searched together (each step of all of them one scoring and one ICP call) and tested in order,
+  and after a kept one that shifted an object by more than 1 cm the rest are searched again;
 - adaptive annealing of lambda_r: each iteration's scale is the one that leaves a scheduled
   effective sample size (from half the particles down to a tenth), so the filter is independent of
   the likelihood's absolute scale (resolution, pixel counts);
 - physical constraints: a hypothesis whose object sinks into the table, or into another object,
   beyond a tolerance, or whose object is out of view or wholly hidden behind the observed surface,
   gets zero weight (exact convex-hull heights; voxel signed-distance grids; probe points);
+- objects not placed yet, or taken out to be searched again, are parked out of view (`PARK`):
+  they render nothing and no constraint applies to them;
 - local refinement of the best hypotheses by multi-object point-to-plane ICP, batched over scenes
   (`perception.icp.SceneICP`: Warp kernels on a GPU, SciPy KD-trees on the CPU, so it runs where
   open3d is absent), each observed point pulling on the object nearest to it; the refined
