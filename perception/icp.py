@@ -207,8 +207,12 @@ class SceneICP:
         obs, owner = self.observed, self._owner
         # only points within reach of a movable object can move one (the others may still claim
         # them: every object's samples are in the tree), so the rest are not queried at all
-        reach = np.linalg.norm(obs[None, :, None] - T[:, None, :, :3, 3], axis=3) - self.radii  # (B, N, K)
-        near = np.min(np.where(mov[:, None], reach, np.inf), axis=2)
+        near = np.full((B, len(obs)), np.inf)
+        for k in range(K):
+            rows = np.flatnonzero(mov[:, k])
+            if rows.size:
+                reach = np.linalg.norm(obs[None] - T[rows, k, None, :3, 3], axis=2) - self.radii[k]
+                near[rows] = np.minimum(near[rows], reach)
         keep = near < max_distance  # (B, N)
         active = np.flatnonzero(keep.sum(axis=1) >= MIN_KEPT)
         kept = [np.flatnonzero(keep[b]) for b in range(B)]

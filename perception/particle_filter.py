@@ -1026,12 +1026,14 @@ class ParticleFilter:
         bring back from parking in the chosen one); the best candidate of each step goes on; then
         ICP of `movable` (None: all) and a move is kept if its scene, with or without that ICP,
         scores better. Every move's step n (and the final ICP) is one scoring and one ICP call for
-        all moves. Moves are tested in order; once a kept one has shifted an object by more than 1
-        cm, the moves are made afresh from the new scene (at most `rounds` times)."""
+        all moves. Moves are tested in order; once the i-th has been kept and has shifted an object
+        by more than 1 cm, the moves after the i-th are made afresh from the new scene (at most
+        `rounds` times)."""
         K = len(self.priors)
+        start = 0
         for _ in range(rounds):
             base = best[0]
-            moves = make_moves(base)
+            moves = make_moves(base)[start:]
             if not moves:
                 return
             Ts = [base.copy() for _ in moves]
@@ -1070,7 +1072,7 @@ class ParticleFilter:
                 if sc[j] > best[1]:
                     best[0], best[1] = T[j].copy(), float(sc[j])
                     if np.max(np.linalg.norm(T[j, :, :3, 3] - base[:, :3, 3], axis=1)) > 0.01:
-                        changed = True
+                        changed, start = True, start + i + 1
                         break
             if not changed:
                 return
