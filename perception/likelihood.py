@@ -300,7 +300,7 @@ class SceneLikelihood:
             self._launch(P)
         P = n
         if self.device.is_cuda:
-            wp.copy(self._acc_host, self._acc)
+            wp.copy(self._acc_host, self._acc, count=2 * n)
             wp.synchronize_device(self.device)
         acc = self._acc_host_np[:P].astype(np.float64)
         if self.strategy != "naive":

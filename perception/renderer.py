@@ -118,7 +118,7 @@ class SceneRenderer:
         if pad_to is not None and pad_to > P:
             self._T_host_np[P:pad_to] = T[-1]
         if self.device.is_cuda:
-            wp.copy(self.T_camera_objects, self._T_host)
+            wp.copy(self.T_camera_objects, self._T_host, count=max(P, pad_to or 0) * K)
         return P
 
     def launch_prepare(self, P: int) -> None:
