@@ -890,17 +890,15 @@ class ParticleFilter:
             draws.append(cand), fits.append(fit)
         sizes = [len(x) for x in fits]
         if sum(sizes):  # every job's fits in one ICP call, each moving its own object only
-            mask = np.zeros((sum(sizes), len(self.priors)), dtype=bool)
-            mask[np.arange(sum(sizes)), np.repeat([job[0] for job in jobs], sizes)] = True
-            done = self.coarse_icp(np.concatenate(fits), iterations=10, max_distance=p.icp_max_distance, movable=mask)
-            fits = np.split(done, np.cumsum(sizes)[:-1])
+            done = self.coarse_icp(np.concatenate(fits), iterations=10, max_distance=p.icp_max_distance,
+                                   movable=_object_rows(len(self.priors), [job[0] for job in jobs], sizes))
+            fits = [done[sl] for sl in _spans(sizes)]
         # every job's draws, then its fits: scored in one batch, each part constrained on its own
         parts = [x for pair in zip(draws, fits) for x in pair]
-        ends = np.cumsum([len(x) for x in parts])
-        slices = [slice(int(e - len(x)), int(e)) for e, x in zip(ends, parts)]
+        spans = _spans([len(x) for x in parts])
         allc = np.concatenate(parts)
-        lw = self._constrained(allc, self.scorer(allc), [sl for sl in slices if sl.stop > sl.start])
-        return [(allc[slices[2 * j].start:slices[2 * j + 1].stop], lw[slices[2 * j].start:slices[2 * j + 1].stop], fg_ps[j])
+        lw = self._constrained(allc, self.scorer(allc), spans)
+        return [(allc[spans[2 * j].start:spans[2 * j + 1].stop], lw[spans[2 * j].start:spans[2 * j + 1].stop], fg_ps[j])
                 for j in range(len(jobs))]
 
     def _inject_refined(self, T: np.ndarray, lw: np.ndarray, bests: list, movable) -> tuple[np.ndarray, np.ndarray]:
@@ -909,15 +907,14 @@ class ParticleFilter:
         one ICP and one scoring call); each bests[g] = [T, lw] is raised where a refined one beats it."""
         groups = _groups(len(T), len(bests))
         cands = [np.stack(self._distinct(T[sl], lw[sl], b[0])) for sl, b in zip(groups, bests)]
-        ends = np.cumsum([len(c) for c in cands])
-        parts = [np.arange(e - len(c), e) for e, c in zip(ends, cands)]
+        parts = _spans([len(c) for c in cands])
         refined = self.icp(np.concatenate(cands), movable=movable)
         sc = self._constrained(refined, self.scorer(refined), parts)
         T, lw = T.copy(), lw.copy()
         for sl, part, best in zip(groups, parts, bests):
-            worst = sl.start + np.argsort(lw[sl])[: len(part)]
+            worst = sl.start + np.argsort(lw[sl])[: part.stop - part.start]
             T[worst], lw[worst] = refined[part], sc[part]
-            i = part[int(np.argmax(sc[part]))]
+            i = part.start + int(np.argmax(sc[part]))
             if sc[i] > best[1]:
                 best[0], best[1] = refined[i].copy(), float(sc[i])
         return T, lw
@@ -1029,7 +1026,6 @@ class ParticleFilter:
         all moves. Moves are tested in order; once the i-th has been kept and has shifted an object
         by more than 1 cm, the moves after the i-th are made afresh from the new scene (at most
         `rounds` times)."""
-        K = len(self.priors)
         start = 0
         for _ in range(rounds):
             base = best[0]
@@ -1039,43 +1035,55 @@ class ParticleFilter:
             Ts = [base.copy() for _ in moves]
             for n in range(max(len(steps) for steps, _ in moves)):
                 live = [i for i, (steps, _) in enumerate(moves) if n < len(steps)]
-                out = [moves[i][0][n](Ts[i]) for i in live]  # (candidates, k, fit, unpark)
-                cand = np.concatenate([c for c, *_ in out])
-                ends = np.cumsum([len(c) for c, *_ in out])
-                parts = [np.arange(e - len(c), e) for e, (c, *_) in zip(ends, out)]
-                sc = self._constrained(cand, self.scorer(cand), parts)
-                picks = [part[np.argsort(-sc[part])[:3] if fit else [int(np.argmax(sc[part]))]]
-                         for part, (_, _, fit, _) in zip(parts, out)]
-                fit = [j for j, (_, _, f, _) in enumerate(out) if f]
-                if fit:  # the 3 best of every fitted step, one ICP call (each its own object), one scoring
-                    rows = np.concatenate([picks[j] for j in fit])
-                    mask = np.zeros((len(rows), K), dtype=bool)
-                    mask[np.arange(len(rows)), np.repeat([out[j][1] for j in fit], [len(picks[j]) for j in fit])] = True
-                    refined = self.icp(cand[rows], movable=mask, iterations=10)
-                    ends = np.cumsum([len(picks[j]) for j in fit])
-                    sr = self._constrained(refined, self.scorer(refined),
-                                           [np.arange(e - len(picks[j]), e) for e, j in zip(ends, fit)])
-                    for e, j in zip(ends, fit):
-                        seg = np.arange(e - len(picks[j]), e)
-                        Ts[live[j]] = refined[seg[int(np.argmax(sr[seg]))]].copy()
-                for j, i in enumerate(live):
-                    if not out[j][2]:
-                        Ts[i] = cand[picks[j][0]].copy()
-                    Ts[i][out[j][3], 0, 3] -= PARK
-            G = len(moves)
-            mask = np.stack([_movable_row(K, movable) for _, movable in moves])
-            T = np.concatenate([np.stack(Ts), self.icp(np.stack(Ts), movable=mask)])  # each: as found, and ICP'd
-            sc = self._constrained(T, self.scorer(T), [np.array([i, G + i]) for i in range(G)])
-            changed = False
-            for i in range(G):
-                j = i if sc[i] >= sc[G + i] else G + i
-                if sc[j] > best[1]:
-                    best[0], best[1] = T[j].copy(), float(sc[j])
-                    if np.max(np.linalg.norm(T[j, :, :3, 3] - base[:, :3, 3], axis=1)) > 0.01:
-                        changed, start = True, start + i + 1
-                        break
-            if not changed:
+                for i, T in zip(live, self._best_of_steps([moves[i][0][n](Ts[i]) for i in live])):
+                    Ts[i] = T
+            mask = np.stack([_movable_row(len(self.priors), movable) for _, movable in moves])
+            i = self._keep_first_better(best, base, np.stack(Ts), mask)
+            if i is None:
                 return
+            start += i + 1
+
+    def _best_of_steps(self, steps: Sequence[tuple]) -> list[np.ndarray]:
+        """Per step (candidates (M, K, 4, 4), object k, fit, unpark): its best candidate scene, or
+        with `fit` the best of its 3 best after ICP of object k (10 iterations); the `unpark`
+        objects brought back from parking. One scoring call for all candidates, one ICP call and
+        one scoring call for all fits."""
+        parts = _spans([len(c) for c, *_ in steps])
+        cand = np.concatenate([c for c, *_ in steps])
+        sc = self._constrained(cand, self.scorer(cand), parts)
+        picks = [part.start + (np.argsort(-sc[part])[:3] if fit else np.array([np.argmax(sc[part])]))
+                 for part, (_, _, fit, _) in zip(parts, steps)]
+        out = [cand[p[0]].copy() for p in picks]
+        fit = [j for j, step in enumerate(steps) if step[2]]
+        if fit:
+            rows = np.concatenate([picks[j] for j in fit])
+            sizes = [len(picks[j]) for j in fit]
+            refined = self.icp(cand[rows], iterations=10,
+                               movable=_object_rows(len(self.priors), [steps[j][1] for j in fit], sizes))
+            spans = _spans(sizes)
+            sr = self._constrained(refined, self.scorer(refined), spans)
+            for j, sl in zip(fit, spans):
+                out[j] = refined[sl.start + int(np.argmax(sr[sl]))].copy()
+        for T, (_, _, _, unpark) in zip(out, steps):
+            T[list(unpark), 0, 3] -= PARK
+        return out
+
+    def _keep_first_better(self, best: list, base: np.ndarray, T: np.ndarray, movable) -> int | None:
+        """Scenes T (G, K, 4, 4), searched from scene `base`, each ICP'd (`movable`: indices or a
+        (G, K) mask, None: all) and scored with and without the ICP; in order, each that beats
+        best = [T, score] replaces it. Returns the index of the first kept one that shifted an
+        object by more than 1 cm from `base` (the searches after it are stale; testing stops
+        there), or None. A smaller change, ICP's, leaves the later searches valid."""
+        G = len(T)
+        T = np.concatenate([T, self.icp(T, movable=movable)])
+        sc = self._constrained(T, self.scorer(T), [np.array([i, G + i]) for i in range(G)])
+        for i in range(G):
+            j = i if sc[i] >= sc[G + i] else G + i
+            if sc[j] > best[1]:
+                best[0], best[1] = T[j].copy(), float(sc[j])
+                if np.max(np.linalg.norm(T[j, :, :3, 3] - base[:, :3, 3], axis=1)) > 0.01:
+                    return i
+        return None
 
     def _try_replace(self, best: list, pairs: bool = False) -> None:
         """Leave-one-out (and, with `pairs`, leave-two-out): each object (each pair of neighbours,
@@ -1094,8 +1102,7 @@ class ParticleFilter:
                       if np.linalg.norm(c[a] - c[b]) < self.priors[a].radius + self.priors[b].radius
                       for g in ([a, b], [b, a])]
         # all groups searched at once from the same scene (batched device calls) and tested in
-        # order; once a kept one has moved an object by more than 1 cm, the groups after it are
-        # searched again from the new scene (a smaller change, ICP's, leaves their searches valid)
+        # order (`_keep_first_better`); the groups after one that moved an object are searched again
         while groups:
             base = best[0]
             Ts = []
@@ -1110,18 +1117,8 @@ class ParticleFilter:
                 for i, (cand, lw, _) in zip(live, out):
                     Ts[i] = cand[int(np.argmax(lw))]
             self._fg_p = None
-            T = np.concatenate([np.stack(Ts), self.icp(np.stack(Ts))])  # each group: as found, and ICP'd
-            G = len(groups)
-            sc = self._constrained(T, self.scorer(T), [np.array([i, G + i]) for i in range(G)])
-            rest = []
-            for i in range(G):
-                j = i if sc[i] >= sc[G + i] else G + i
-                if sc[j] > best[1]:
-                    best[0], best[1] = T[j].copy(), float(sc[j])
-                    if np.max(np.linalg.norm(T[j, :, :3, 3] - base[:, :3, 3], axis=1)) > 0.01:
-                        rest = groups[i + 1:]
-                        break
-            groups = rest
+            i = self._keep_first_better(best, base, np.stack(Ts), None)
+            groups = [] if i is None else groups[i + 1:]
 
     def _distinct(self, T: np.ndarray, lw: np.ndarray, best_T: np.ndarray) -> list:
         """The best scene and up to refine_top - 1 others, each 1 cm from the chosen ones."""
@@ -1160,10 +1157,22 @@ def _movable_row(K: int, movable: Sequence[int] | None) -> np.ndarray:
     return row
 
 
+def _object_rows(K: int, objects: Sequence[int], sizes: Sequence[int]) -> np.ndarray:
+    """A (sum(sizes), K) ICP mask: sizes[j] rows moving objects[j] only."""
+    mask = np.zeros((int(sum(sizes)), K), dtype=bool)
+    mask[np.arange(len(mask)), np.repeat(np.asarray(objects, dtype=np.int64), sizes)] = True
+    return mask
+
+
+def _spans(sizes: Sequence[int]) -> list[slice]:
+    """The slices of consecutive parts of these sizes in their concatenation."""
+    ends = np.cumsum(sizes, dtype=np.int64)
+    return [slice(int(e - n), int(e)) for e, n in zip(ends, sizes)]
+
+
 def _groups(n: int, g: int) -> list[slice]:
     """`g` contiguous slices splitting range(n) into near-equal parts (the first ones larger)."""
-    ends = np.cumsum([n // g + (1 if i < n % g else 0) for i in range(g)])
-    return [slice(int(e - (n // g + (1 if i < n % g else 0))), int(e)) for i, e in enumerate(ends)]
+    return _spans([n // g + (1 if i < n % g else 0) for i in range(g)])
 
 
 def farthest_points(points: np.ndarray, spacing: float, max_count: int) -> list[int]:
