@@ -192,6 +192,14 @@ def test_cuda_matches_reference(small, use_graph):
     np.testing.assert_array_equal(again[:, [0, 2]], T0[:, [0, 2]])
     want = icp_reference(pts, nrm, radii, obs, T0, iterations=10, movable=[1])
     assert _errors(again, want)[0].max() < 5e-4
+    # per-scene masks through the same (padded) graph, and a smaller batch after it
+    mask = np.array([[True, False, False], [False, True, True], [False, False, False]])
+    masked = icp(T0, iterations=10, movable=mask)
+    for b in range(3):
+        want = icp_reference(pts, nrm, radii, obs, T0[b], iterations=10, movable=list(np.flatnonzero(mask[b])))
+        assert _errors(masked[b], want)[0].max() < 5e-4
+        np.testing.assert_array_equal(masked[b, ~mask[b]], T0[b, ~mask[b]])
+    assert _errors(icp(T0[:2], iterations=10)[:2], ref[:2])[0].max() < 5e-4
 
 
 def test_padded_batches_give_the_unpadded_answers(small):

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import warp as wp
 from test_render import INTRINSICS, random_particles, reference_render, support_frame, test_models
 
 from domain.errors import ObservationError, UnknownChoiceError
@@ -282,3 +283,27 @@ print("ok")
     root = Path(__file__).resolve().parents[1]
     out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr[-2000:]
+
+
+def _cuda_count() -> int:
+    return wp.get_cuda_device_count()
+
+
+@pytest.mark.skipif(_cuda_count() == 0, reason="no CUDA device")
+@pytest.mark.parametrize("strategy", ["roi", "raster"])
+def test_cuda_graphs_with_padded_batches_match_the_cpu(library, meshes, strategy) -> None:
+    """On a GPU (CUDA graphs, batches padded to a few sizes): the CPU's scores, for batch sizes
+    that share a graph and sizes that do not, in any order."""
+    rng = np.random.default_rng(10)
+    names = list(library.names)
+    Ts = support_frame()
+    T_true = random_particles(rng, 1, len(names))
+    obs_d, obs_n = observation_of(rng, [meshes[n] for n in names], T_true, Ts)
+    T = particles_around(rng, T_true, 40)
+    cpu = SceneLikelihood(library, names, INTRINSICS, 40, T_camera_support=Ts, strategy=strategy)
+    gpu = SceneLikelihood(library, names, INTRINSICS, 40, T_camera_support=Ts, strategy=strategy, device="cuda:0")
+    assert gpu.pad_batches and gpu.use_graph
+    for lik in (cpu, gpu):
+        lik.set_observation(obs_d, obs_n)
+    for P in (40, 17, 20, 3, 33):
+        np.testing.assert_allclose(gpu.evaluate(T[:P]).log_weight, cpu.evaluate(T[:P]).log_weight, rtol=1e-4)
