@@ -3,7 +3,8 @@
 The likelihood and the ICP capture their launches in a CUDA graph per batch size. The filter asks
 for many sizes (every multi-start has its own count of candidates), and a capture costs far more
 than a replay, so a batch is padded up to the next of a few sizes (by repeating its last row, whose
-result is dropped): at most a quarter more work, and four graphs per octave of sizes.
+result is dropped): four graphs per octave of sizes, at most a quarter more work above `SMALLEST`
+rows (a smaller batch launches SMALLEST).
 """
 
 from __future__ import annotations

@@ -51,7 +51,8 @@ def _schedule(iterations: int, max_distance: float) -> np.ndarray:
     return max_distance * 0.25 ** (np.arange(n) / max(n - 1, 1))
 
 
-def _movable_mask(K: int, movable: Sequence[int] | None) -> np.ndarray:
+def movable_mask(K: int, movable: Sequence[int] | None) -> np.ndarray:
+    """(K,) bool: the `movable` objects (indices; None: all)."""
     mask = np.zeros(K, dtype=bool)
     idx = np.arange(K) if movable is None else np.asarray(list(movable), dtype=np.int64)
     if idx.size and (idx.min() < 0 or idx.max() >= K):
@@ -66,7 +67,7 @@ def _movable_masks(B: int, K: int, movable) -> np.ndarray:
         if movable.shape != (B, K):
             raise ValueError(f"a movable mask must be ({B}, {K}), got {movable.shape}")
         return movable
-    return np.broadcast_to(_movable_mask(K, movable), (B, K))
+    return np.broadcast_to(movable_mask(K, movable), (B, K))
 
 
 def nearest_brute_force(points: np.ndarray, query: np.ndarray, max_distance: float) -> tuple[np.ndarray, np.ndarray]:
@@ -96,7 +97,7 @@ def icp_reference(points: Sequence[np.ndarray], normals: Sequence[np.ndarray], r
     single = T.ndim == 3
     T = T[None] if single else T
     K = len(points)
-    mov = _movable_mask(K, movable)
+    mov = movable_mask(K, movable)
     obs_all = np.asarray(observed, dtype=np.float64).reshape(-1, 3)
     obs_all = obs_all[:: subsample_stride(len(obs_all), max_points)]
     radii = np.asarray(radii, dtype=np.float64)
@@ -293,8 +294,9 @@ class SceneICP:
         if dev.is_cuda:
             self._R_host = wp.zeros((B, K), dtype=wp.mat33d, device="cpu", pinned=True)
             self._t_host = wp.zeros((B, K), dtype=wp.vec3d, device="cpu", pinned=True)
+            self._movable_host = wp.zeros((B, K), dtype=wp.int32, device="cpu", pinned=True)
         else:
-            self._R_host, self._t_host = self._R, self._t
+            self._R_host, self._t_host, self._movable_host = self._R, self._t, self._movable
 
     def _launch(self, B: int, n_it: int, max_distance: float) -> None:
         """The whole loop for the first B scenes: 3 clears and 1 launch, then 5 launches per iteration."""
@@ -333,12 +335,12 @@ class SceneICP:
         self._t_host.numpy()[:n] = T[:, :, :3, 3]
         self._R_host.numpy()[n:B] = T[-1, :, :3, :3]
         self._t_host.numpy()[n:B] = T[-1, :, :3, 3]
-        mask = np.zeros((self._cap, K), dtype=np.int32)
-        mask[:n], mask[n:B] = mov, mov[-1]
-        self._movable.assign(mask)
+        self._movable_host.numpy()[:n] = mov
+        self._movable_host.numpy()[n:B] = mov[-1]
         if dev.is_cuda:
             wp.copy(self._R, self._R_host, count=B * K)
             wp.copy(self._t, self._t_host, count=B * K)
+            wp.copy(self._movable, self._movable_host, count=B * K)
         if self.use_graph:
             key = (B, n_it, max_distance)
             graph = self._graphs.get(key)

@@ -287,22 +287,21 @@ class SceneLikelihood:
 
             raise ObservationError("set_observation() must be called before evaluate()")
         n = len(T_camera_objects)
-        P = padded_size(n, self.max_particles) if self.pad_batches and n >= 1 else n
-        self.renderer.upload(T_camera_objects, pad_to=P)
+        launched = padded_size(n, self.max_particles) if self.pad_batches and n >= 1 else n
+        self.renderer.upload(T_camera_objects, pad_to=launched)
         if self.use_graph:
-            graph = self._graphs.get(P)
+            graph = self._graphs.get(launched)
             if graph is None:
                 with wp.ScopedCapture(device=self.device) as capture:
-                    self._launch(P)
-                graph = self._graphs[P] = capture.graph
+                    self._launch(launched)
+                graph = self._graphs[launched] = capture.graph
             wp.capture_launch(graph)
         else:
-            self._launch(P)
-        P = n
+            self._launch(launched)
         if self.device.is_cuda:
             wp.copy(self._acc_host, self._acc, count=2 * n)
             wp.synchronize_device(self.device)
-        acc = self._acc_host_np[:P].astype(np.float64)
+        acc = self._acc_host_np[:n].astype(np.float64)
         if self.strategy != "naive":
             acc = acc + self._background_total
         d1, d2 = acc[:, 0].copy(), acc[:, 1].copy()

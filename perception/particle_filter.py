@@ -47,6 +47,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -54,6 +55,7 @@ from scipy.spatial import cKDTree
 from domain.errors import ObservationError, PerceptionError
 from domain.types import CameraIntrinsics, ObjectEstimate, Pose, SceneEstimate
 from perception.frames import Frame
+from perception.icp import movable_mask
 from perception.plugin import PoseEstimator, Progress
 from perception.resampling import normalized_weights, systematic_resample
 from perception.rotations import exp_so3, random_rotations, rotation_angle
@@ -579,7 +581,8 @@ class ParticleFilter:
             bad = out | (self._visible_fraction(k, T[:, k]) < self.params.min_visible)
             hull = np.einsum("pij,hj->phi", T[:, k, :3, :3], prior.hull) + T[:, k, None, :3, 3]
             sink = -(hull @ nrm + self.plane.offset).min(axis=1)
-            worst = np.where(active[:, k], np.maximum(worst, np.maximum(np.where(bad, 1.0, 0.0), sink)), worst)
+            m = active[:, k]
+            worst[m] = np.maximum(worst[m], np.maximum(bad[m] * 1.0, sink[m]))
         for a in range(K):
             for b in range(K):
                 if a == b:
@@ -736,7 +739,7 @@ class ParticleFilter:
             chosen = [int(np.argmax(lw))]
         sizes = list(sizes)
         if len(chosen) < len(sizes):  # fewer distinct hypotheses than populations: merge the sizes
-            sizes = [sum(sizes[g::len(chosen)]) for g in range(len(chosen))]
+            sizes = [sl.stop - sl.start for sl in _groups(sum(sizes), len(chosen))]  # as _anneal splits them
         bests, Ts, lws = [], [], []
         for c, n in zip(chosen, sizes):
             near = np.nonzero(np.max(np.linalg.norm(pos - pos[c], axis=2), axis=1) <= 0.02)[0]
@@ -871,10 +874,11 @@ class ParticleFilter:
 
     def _multistarts(self, jobs: Sequence[tuple]) -> list[tuple[np.ndarray, np.ndarray, np.ndarray | None]]:
         """`_multistart` of several jobs (object k, scene T, n_draws, placed) at once: each job's
-        proposals drawn in turn, preferring the points its `placed` objects (None: the current
-        weights) leave unexplained (`_explain_away`), then every job's scoring and ICP in one batch
-        (one call each), so the result is the jobs' one by one, in fewer device calls.
-        Returns per job (candidates, log-likelihoods, its proposal weights)."""
+        proposals drawn in turn, preferring the points its `placed` objects leave unexplained
+        (`_explain_away`; placed None: the current `_fg_p` as it is), then every job's scoring and
+        ICP in one batch (one call each), so the result is the jobs' one by one, in fewer device
+        calls. Returns per job (candidates, log-likelihoods, its proposal weights); leaves `_fg_p`
+        at the last job's weights."""
         p = self.params
         draws, fits, fg_ps = [], [], []
         for k, T, n_draws, placed in jobs:
@@ -942,15 +946,15 @@ class ParticleFilter:
                 cand = np.repeat(T[None], M, axis=0)
                 cand[:, k1, 0, 3] += PARK
                 cand[:, k0] = self.propose(k0, M, at=at0, bottom=max(bottom0, 0.0))
-                return cand, k0, True, []
+                return Step(cand, k0, True)
 
             def second(T):  # the parked partner to the first's old place: on top of it if stacked
                 bottom = self._bottom_top(k0, T)[1] if bottom1 > 0.01 else bottom1
                 cand = np.repeat(T[None], M, axis=0)
                 cand[:, k1] = self.propose(k1, M, at=at1, bottom=bottom)
-                return cand, k1, True, []
+                return Step(cand, k1, True)
 
-            return [first, second], [a, b]
+            return Move(("swap", a, b), [first, second], [a, b])
 
         K = len(self.names)
         self._try_moves(best, lambda T: [pair_swap(T, a, b) for a in range(K) for b in range(a + 1, K)])
@@ -1000,7 +1004,7 @@ class ParticleFilter:
         K = len(self.priors)
 
         def seed(k, cells, park=()):  # no ICP while a partner is parked: its points would pull k onto them
-            return lambda T: (self._seed_candidates(k, cells, T, park), k, not park, list(park))
+            return lambda T: Step(self._seed_candidates(k, cells, T, park), k, not park, list(park))
 
         def moves(T: np.ndarray) -> list:
             d, own = self._owned_cells(T)
@@ -1009,63 +1013,59 @@ class ParticleFilter:
                 mine = (own == k) & (d < 0.01)
                 region.append(self.fg_cells[self.fg_labels == np.bincount(self.fg_labels[mine]).argmax()]
                               if mine.sum() >= 10 else None)
-            out = [([seed(a, region[b], [b]), seed(b, region[a])], None)
+            out = [Move(("pair", a, b), [seed(a, region[b], [b]), seed(b, region[a])])
                    for a in range(K) for b in range(a + 1, K) if region[a] is not None and region[b] is not None]
-            clusters = self.unexplained_clusters(T)
-            return out + [([seed(k, cells)], None) for k in range(K) for cells in clusters]
+            # the clusters are the scene's own: those of a changed scene are new moves (key None)
+            return out + [Move(None, [seed(k, cells)]) for k in range(K) for cells in self.unexplained_clusters(T)]
 
         self._try_moves(best, moves)
 
     def _try_moves(self, best: list, make_moves: Callable, rounds: int = 3) -> None:
-        """Global moves on best = [T, score], batched: `make_moves(T)` lists the moves from scene T,
-        each (steps, movable): steps, applied in turn, map a scene to (candidates (M, K, 4, 4), the
-        object k they re-place, whether to ICP the 3 best of them (object k only), the objects to
-        bring back from parking in the chosen one); the best candidate of each step goes on; then
-        ICP of `movable` (None: all) and a move is kept if its scene, with or without that ICP,
-        scores better. Every move's step n (and the final ICP) is one scoring and one ICP call for
-        all moves. Moves are tested in order; once the i-th has been kept and has shifted an object
-        by more than 1 cm, the moves after the i-th are made afresh from the new scene (at most
-        `rounds` times)."""
-        start = 0
+        """Global moves on best = [T, score], batched: `make_moves(T)` lists the `Move`s from scene
+        T; each move's steps run in turn (`_best_of_steps`: step n of every move in one scoring and
+        one ICP call), then each move's scene is ICP'd and kept if, with or without that ICP, it
+        scores better (`_keep_first_better`, in order). Once a kept one has shifted an object by
+        more than 1 cm, the moves are made afresh from the new scene, less those already tested
+        (by `Move.key`); at most `rounds` searches in all."""
+        tested: set = set()
         for _ in range(rounds):
             base = best[0]
-            moves = make_moves(base)[start:]
+            moves = [m for m in make_moves(base) if m.key is None or m.key not in tested]
             if not moves:
                 return
             Ts = [base.copy() for _ in moves]
-            for n in range(max(len(steps) for steps, _ in moves)):
-                live = [i for i, (steps, _) in enumerate(moves) if n < len(steps)]
-                for i, T in zip(live, self._best_of_steps([moves[i][0][n](Ts[i]) for i in live])):
+            for n in range(max(len(m.steps) for m in moves)):
+                live = [i for i, m in enumerate(moves) if n < len(m.steps)]
+                for i, T in zip(live, self._best_of_steps([moves[i].steps[n](Ts[i]) for i in live])):
                     Ts[i] = T
-            mask = np.stack([_movable_row(len(self.priors), movable) for _, movable in moves])
+            mask = np.stack([movable_mask(len(self.priors), m.movable) for m in moves])
             i = self._keep_first_better(best, base, np.stack(Ts), mask)
             if i is None:
                 return
-            start += i + 1
+            tested.update(m.key for m in moves[: i + 1])
 
-    def _best_of_steps(self, steps: Sequence[tuple]) -> list[np.ndarray]:
-        """Per step (candidates (M, K, 4, 4), object k, fit, unpark): its best candidate scene, or
-        with `fit` the best of its 3 best after ICP of object k (10 iterations); the `unpark`
-        objects brought back from parking. One scoring call for all candidates, one ICP call and
-        one scoring call for all fits."""
-        parts = _spans([len(c) for c, *_ in steps])
-        cand = np.concatenate([c for c, *_ in steps])
+    def _best_of_steps(self, steps: Sequence[Step]) -> list[np.ndarray]:
+        """Per `Step`: its best candidate scene, or with `fit` the best of its 3 best after ICP of
+        object k (10 iterations); its `unpark` objects brought back from parking. One scoring call
+        for all candidates, one ICP call and one scoring call for all fits."""
+        parts = _spans([len(st.candidates) for st in steps])
+        cand = np.concatenate([st.candidates for st in steps])
         sc = self._constrained(cand, self.scorer(cand), parts)
-        picks = [part.start + (np.argsort(-sc[part])[:3] if fit else np.array([np.argmax(sc[part])]))
-                 for part, (_, _, fit, _) in zip(parts, steps)]
+        picks = [part.start + (np.argsort(-sc[part])[:3] if st.fit else np.array([np.argmax(sc[part])]))
+                 for part, st in zip(parts, steps)]
         out = [cand[p[0]].copy() for p in picks]
-        fit = [j for j, step in enumerate(steps) if step[2]]
+        fit = [j for j, st in enumerate(steps) if st.fit]
         if fit:
             rows = np.concatenate([picks[j] for j in fit])
             sizes = [len(picks[j]) for j in fit]
             refined = self.icp(cand[rows], iterations=10,
-                               movable=_object_rows(len(self.priors), [steps[j][1] for j in fit], sizes))
+                               movable=_object_rows(len(self.priors), [steps[j].k for j in fit], sizes))
             spans = _spans(sizes)
             sr = self._constrained(refined, self.scorer(refined), spans)
             for j, sl in zip(fit, spans):
                 out[j] = refined[sl.start + int(np.argmax(sr[sl]))].copy()
-        for T, (_, _, _, unpark) in zip(out, steps):
-            T[list(unpark), 0, 3] -= PARK
+        for T, st in zip(out, steps):
+            T[list(st.unpark), 0, 3] -= PARK
         return out
 
     def _keep_first_better(self, best: list, base: np.ndarray, T: np.ndarray, movable) -> int | None:
@@ -1143,18 +1143,33 @@ class ParticleFilter:
     def icp(self, T: np.ndarray, iterations: int | None = None, movable: Sequence[int] | None = None) -> np.ndarray:
         """Multi-object point-to-plane ICP (`perception.icp.SceneICP`) of scenes T (B, K, 4, 4) or
         one scene (K, 4, 4) to the observed points above the plane: each observed point pulls on
-        the nearest camera-facing model point of any object; only the `movable` objects (default
-        all) move. Returns T's shape."""
+        the nearest camera-facing model point of any object; only the `movable` objects (indices,
+        default all, or per scene a (B, K) bool mask) move. Returns T's shape."""
         p = self.params
         n_it = p.icp_iterations if iterations is None else iterations
         return self.scene_icp(T, iterations=n_it, max_distance=p.icp_max_distance, movable=movable)
 
 
-def _movable_row(K: int, movable: Sequence[int] | None) -> np.ndarray:
-    """(K,) bool: the `movable` objects (None: all)."""
-    row = np.zeros(K, dtype=bool)
-    row[list(range(K)) if movable is None else list(movable)] = True
-    return row
+class Step(NamedTuple):
+    """One step of a global move (`ParticleFilter._try_moves`): candidate scenes (M, K, 4, 4)
+    re-placing object `k`; `fit`: ICP the 3 best of them (object k only) before choosing; `unpark`:
+    the objects to bring back from parking in the chosen scene."""
+
+    candidates: np.ndarray
+    k: int
+    fit: bool
+    unpark: Sequence[int] = ()
+
+
+class Move(NamedTuple):
+    """A global move: `steps`, each a function of the scene so far returning a `Step`, applied in
+    turn; then ICP of `movable` (None: all). `key` names a move that is the same in any scene (a
+    pair's swap), so that once tested it is not tested again after a kept move changed the scene;
+    None for a move made from this scene only (a cluster it leaves unexplained)."""
+
+    key: tuple
+    steps: Sequence[Callable]
+    movable: Sequence[int] | None = None
 
 
 def _object_rows(K: int, objects: Sequence[int], sizes: Sequence[int]) -> np.ndarray:
