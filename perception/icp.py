@@ -181,9 +181,8 @@ class SceneICP:
         """Refined poses of scenes T (B, K, 4, 4) or one scene (K, 4, 4), T_camera_object [m],
         float64 of T's shape. `iterations` steps with correspondences within `max_distance` [m]
         shrinking to a quarter of it; only the `movable` objects (indices, default all, or per
-        scene a (B, K) bool mask) move; a
-        scene with fewer than 10 observed points within `max_distance` of its objects' bounding
-        spheres comes back unchanged."""
+        scene a (B, K) bool mask) move; a scene with fewer than 10 observed points within
+        `max_distance` of its objects' bounding spheres comes back unchanged."""
         T = np.array(T, dtype=np.float64)
         single = T.ndim == 3
         if single:

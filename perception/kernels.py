@@ -608,10 +608,11 @@ def scene_violation(
     out: wp.array2d(dtype=float),
 ):
     """Per (particle p, object a), the worst violation [m] of object a in scene p (0 if a is not
-    active in p, active (P, K)): 1 if its centre projects out of the image or less than `min_visible` of its
-    camera-facing probe points escape hiding behind the observed `depth` (H, W) [m] (more than
-    1.5 cm in front); else the deepest sinking into the plane (n . x + d = 0) of its hull points,
-    or of another active object's probe points into a's nearest-voxel SDF grid (flat, C order).
+    active in p; active (P, K)): 1 if its centre projects out of the image or less than
+    `min_visible` of its camera-facing probe points escape hiding behind the observed `depth`
+    (H, W) [m] (more than 1.5 cm in front); else the deepest sinking into the plane
+    (n . x + d = 0) of its hull points, or of another object active in p's probe points into a's
+    nearest-voxel SDF grid (flat, C order).
     R, t (P, K): T_camera_object rotations and translations. One thread per entry: no atomics."""
     p, a = wp.tid()
     if active[p, a] == 0:

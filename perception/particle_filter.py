@@ -934,7 +934,7 @@ class ParticleFilter:
         its place was stacked), ICP both, and keep the exchange if it scores better (`_try_moves`)."""
         M = self.params.particles
 
-        def pair_swap(T: np.ndarray, a: int, b: int) -> tuple[list, list]:
+        def pair_swap(T: np.ndarray, a: int, b: int) -> Move:
             (ba, _), (bb, _) = self._bottom_top(a, T), self._bottom_top(b, T)
             # (object, its new place, that place's old bottom height), lower place first
             moves = [(a, T[b, :3, 3].copy(), bb), (b, T[a, :3, 3].copy(), ba)]
@@ -1140,7 +1140,7 @@ class ParticleFilter:
             return refined[j].copy(), float(scores[j])
         return best_T, best_lw
 
-    def icp(self, T: np.ndarray, iterations: int | None = None, movable: Sequence[int] | None = None) -> np.ndarray:
+    def icp(self, T: np.ndarray, iterations: int | None = None, movable=None) -> np.ndarray:
         """Multi-object point-to-plane ICP (`perception.icp.SceneICP`) of scenes T (B, K, 4, 4) or
         one scene (K, 4, 4) to the observed points above the plane: each observed point pulls on
         the nearest camera-facing model point of any object; only the `movable` objects (indices,
@@ -1167,7 +1167,7 @@ class Move(NamedTuple):
     pair's swap), so that once tested it is not tested again after a kept move changed the scene;
     None for a move made from this scene only (a cluster it leaves unexplained)."""
 
-    key: tuple
+    key: tuple | None
     steps: Sequence[Callable]
     movable: Sequence[int] | None = None
 

@@ -97,19 +97,25 @@ def test_likelihood_matches_numpy_reference(library, meshes, mode, with_support,
     assert np.argmax(got.log_weight) == 0
 
 
-def test_roi_equals_naive_and_tolerates_fewer_particles(library, meshes) -> None:
-    rng = np.random.default_rng(7)
+def _observed_scene(library, meshes, seed: int, P: int):
+    """Object names, the support frame, the observation (depth, normals) of a random true scene on
+    it, and P particles around that scene (half of them at it)."""
+    rng = np.random.default_rng(seed)
     names = list(library.names)
     Ts = support_frame()
     T_true = random_particles(rng, 1, len(names))
-    obs_d, obs_n = observation_of(rng, [meshes[n] for n in names], T_true, Ts)
+    obs = observation_of(rng, [meshes[n] for n in names], T_true, Ts)
+    return names, Ts, obs, particles_around(rng, T_true, P)
+
+
+def test_roi_equals_naive_and_tolerates_fewer_particles(library, meshes) -> None:
+    names, Ts, (obs_d, obs_n), T = _observed_scene(library, meshes, 7, 12)
     kw = dict(T_camera_support=Ts, params=LikelihoodParams(mode="robust"))
     roi = SceneLikelihood(library, names, INTRINSICS, 12, **kw)
     naive = SceneLikelihood(library, names, INTRINSICS, 12, strategy="naive", **kw)
     raster = SceneLikelihood(library, names, INTRINSICS, 12, strategy="raster", **kw)
     for lik in (roi, naive, raster):
         lik.set_observation(obs_d, obs_n)
-    T = particles_around(rng, T_true, 12)
     T[3, 1, 2, 3] = 0.02  # an object through the near plane
     T[4, 0, 2, 3] = -2.0  # one behind the camera
     a, b, c = roi.evaluate(T), naive.evaluate(T), raster.evaluate(T)
@@ -130,12 +136,7 @@ def test_roi_equals_naive_and_tolerates_fewer_particles(library, meshes) -> None
 def test_padded_batches_give_the_unpadded_answers(library, meshes, strategy) -> None:
     """Padding a batch to a graph size (forced here on the CPU) changes no particle's score, and
     leaves the raster z-buffer empty for the next batch."""
-    rng = np.random.default_rng(9)
-    names = list(library.names)
-    Ts = support_frame()
-    T_true = random_particles(rng, 1, len(names))
-    obs_d, obs_n = observation_of(rng, [meshes[n] for n in names], T_true, Ts)
-    T = particles_around(rng, T_true, 12)
+    names, Ts, (obs_d, obs_n), T = _observed_scene(library, meshes, 9, 12)
     liks = [SceneLikelihood(library, names, INTRINSICS, 24, T_camera_support=Ts, strategy=strategy, pad_batches=pad)
             for pad in (False, True)]
     for lik in liks:
@@ -294,12 +295,7 @@ def _cuda_count() -> int:
 def test_cuda_graphs_with_padded_batches_match_the_cpu(library, meshes, strategy) -> None:
     """On a GPU (CUDA graphs, batches padded to a few sizes): the CPU's scores, for batch sizes
     that share a graph and sizes that do not, in any order."""
-    rng = np.random.default_rng(10)
-    names = list(library.names)
-    Ts = support_frame()
-    T_true = random_particles(rng, 1, len(names))
-    obs_d, obs_n = observation_of(rng, [meshes[n] for n in names], T_true, Ts)
-    T = particles_around(rng, T_true, 40)
+    names, Ts, (obs_d, obs_n), T = _observed_scene(library, meshes, 10, 40)
     cpu = SceneLikelihood(library, names, INTRINSICS, 40, T_camera_support=Ts, strategy=strategy)
     gpu = SceneLikelihood(library, names, INTRINSICS, 40, T_camera_support=Ts, strategy=strategy, device="cuda:0")
     assert gpu.pad_batches and gpu.use_graph

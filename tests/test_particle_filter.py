@@ -80,6 +80,17 @@ def _pose_cost(target: np.ndarray):
     return score
 
 
+def _hand_scored(scene, seed: int, particles: int):
+    """The scene's ground truth gt (K, 4, 4), the hand-computed scorer toward it, and a filter
+    (`particles`, one iteration, generator `seed`) that scores with it."""
+    f, names, meshes = scene
+    gt = np.stack([f.ground_truth[n].matrix for n in names])
+    score = _pose_cost(gt)
+    pf = ParticleFilter(meshes, names, f, np.random.default_rng(seed), FilterParams(particles=particles, iterations=1),
+                        scorer=score)
+    return gt, score, pf
+
+
 def test_search_converges_with_a_scorer_computed_by_hand(scene):
     f, names, meshes = scene
     gt = np.stack([f.ground_truth[n].matrix for n in names])
@@ -146,11 +157,8 @@ def test_converges_on_a_small_synthetic_scene_with_the_warp_likelihood(scene):
 def test_assignment_exchange_moves_a_misplaced_object_back_to_its_points(scene):
     """Object 0 put 15 cm away from where its points are: the points it should explain form an
     unexplained cluster (none at the ground truth), and the exchange re-seeds it there."""
-    f, names, meshes = scene
-    gt = np.stack([f.ground_truth[n].matrix for n in names])
-    score = _pose_cost(gt)
-    pf = ParticleFilter(meshes, names, f, np.random.default_rng(0), FilterParams(particles=200, iterations=1),
-                        scorer=score)
+    _, names, meshes = scene
+    gt, score, pf = _hand_scored(scene, 0, 200)
     assert pf.unexplained_clusters(gt) == []
     wrong = gt.copy()
     wrong[0, :3, 3] += 0.15 * np.cross(pf.plane.normal, [1.0, 0.0, 0.0]) / np.linalg.norm(np.cross(pf.plane.normal, [1.0, 0.0, 0.0]))
@@ -168,11 +176,7 @@ def test_assignment_exchange_moves_a_misplaced_object_back_to_its_points(scene):
 def test_swap_moves_two_objects_back_to_each_others_places(scene):
     """Objects 0 and 1 at each other's places (orientations kept): the pair swap puts both back
     (within 1.5 cm; ICP on the hand-made scorer), and a scene that is right stays as it is."""
-    f, names, meshes = scene
-    gt = np.stack([f.ground_truth[n].matrix for n in names])
-    score = _pose_cost(gt)
-    pf = ParticleFilter(meshes, names, f, np.random.default_rng(2), FilterParams(particles=200, iterations=1),
-                        scorer=score)
+    gt, score, pf = _hand_scored(scene, 2, 200)
     swapped = gt.copy()
     swapped[0, :3, 3], swapped[1, :3, 3] = gt[1, :3, 3], gt[0, :3, 3]
     best = [swapped, float(score(swapped[None])[0])]
@@ -238,11 +242,8 @@ def test_multistart_fits_an_object_at_its_own_points(scene):
     """With object 1 in place and object 0 away, the multi-start candidates (rough draws plus
     ICP-fitted canonical poses) hold a pose of object 0 within 1.5 cm of its ground truth (ADD-S;
     the anneal that follows refines it)."""
-    f, names, meshes = scene
-    gt = np.stack([f.ground_truth[n].matrix for n in names])
-    score = _pose_cost(gt)
-    pf = ParticleFilter(meshes, names, f, np.random.default_rng(1), FilterParams(particles=20, iterations=1),
-                        scorer=score)
+    _, names, meshes = scene
+    gt, score, pf = _hand_scored(scene, 1, 20)
     T = gt.copy()
     T[0, 0, 3] += 50.0
     cand, lw = pf._multistart(0, T)
@@ -307,11 +308,8 @@ def test_shape_priors_are_a_function_of_the_mesh_and_kept_per_model():
 def test_leave_out_replacement_puts_misplaced_objects_back(scene):
     """One object 6 cm off and turned (leave-one-out), then both (leave-two-out) come back to
     their points; a move is only kept if the scene scores better."""
-    f, names, meshes = scene
-    gt = np.stack([f.ground_truth[n].matrix for n in names])
-    score = _pose_cost(gt)
-    pf = ParticleFilter(meshes, names, f, np.random.default_rng(0), FilterParams(particles=40, iterations=1),
-                        scorer=score)
+    _, names, meshes = scene
+    gt, score, pf = _hand_scored(scene, 0, 40)
     side = np.cross(pf.plane.normal, [1.0, 0.0, 0.0])
     side /= np.linalg.norm(side)
     turn = exp_so3(pf.plane.normal[None] * np.pi / 2)[0]
