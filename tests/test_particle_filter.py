@@ -353,7 +353,56 @@ def test_beam_keeps_the_best_distinct_scenes_each_with_a_population_near_it(scen
         assert np.array_equal(b[0], cand[c]) and b[1] == lw[c] and src[g] == parent[c]
         assert np.array_equal(T[sl.start], cand[c])  # each population starts with its best
         assert np.all(np.linalg.norm(T[sl, 0, :3, 3] - places[g], axis=1) < 0.02) and np.all(np.isfinite(sc[sl]))
+    # two distinct hypotheses for three populations: two populations, split as the filter splits them
+    two = np.flatnonzero(which <= 1)
+    bests, T, sc, _ = pf._beam_select(cand[two], lw[two], parent[two], [0, 1], [12, 11, 11])
+    assert len(bests) == 2 and len(T) == 34
+    for g, sl in enumerate(_groups(34, 2)):
+        assert np.array_equal(T[sl.start], bests[g][0])
+        assert np.all(np.linalg.norm(T[sl, 0, :3, 3] - places[g], axis=1) < 0.02)
     one = np.repeat(cand[10:11], 50, axis=0)  # a single hypothesis: one population of all sizes
     bests, T, sc, _ = pf._beam_select(one, np.zeros(50), np.zeros(50, int), [0, 1], [12, 11, 11])
     assert len(bests) == 1 and len(T) == 34
     assert [s.stop - s.start for s in _groups(10, 3)] == [4, 3, 3] and _groups(6, 1) == [slice(0, 6)]
+
+
+def test_moves_are_kept_in_order_and_stop_at_one_that_moved_an_object(scene):
+    """`_keep_first_better`: each better scene replaces the best in turn; after one that shifted an
+    object by more than 1 cm from where the search began, the later ones (searched from the old
+    scene) are not tested; a smaller change does not stop the testing."""
+    gt, score, pf = _hand_scored(scene, 0, 4)
+    base = gt.copy()
+    base[0, :3, 3] += [0.03, 0.0, 0.0]
+    near, exact, nudged = gt.copy(), gt.copy(), base.copy()
+    near[0, :3, 3] += [0.005, 0.0, 0.0]  # object 0 2.5 cm from base, 5 mm from the truth
+    nudged[1, :3, 3] += [0.002, 0.0, 0.0]
+    still = np.zeros((2, len(gt)), dtype=bool)  # no ICP: the scenes are scored as they are
+    best = [base.copy(), float(score(base[None])[0])]
+    assert pf._keep_first_better(best, base, np.stack([near, exact]), still) == 0
+    np.testing.assert_array_equal(best[0], near)  # exact, better still, was searched from base: stale
+    best = [base.copy(), float(score(base[None])[0])]
+    better = base.copy()
+    better[0, :3, 3] -= [0.005, 0.0, 0.0]  # 5 mm: a small change
+    assert pf._keep_first_better(best, base, np.stack([better, exact]), still) == 1
+    np.testing.assert_array_equal(best[0], exact)
+    best = [gt.copy(), float(score(gt[None])[0])]
+    assert pf._keep_first_better(best, base, np.stack([near, nudged]), still) is None  # none better
+    np.testing.assert_array_equal(best[0], gt)
+
+
+def test_constraints_rank_an_all_infeasible_part_on_its_own(scene):
+    """With parts, a part whose scenes are all infeasible is ranked by its violations (finite),
+    while the infeasible scenes of a part with a feasible one get -inf."""
+    f, names, meshes = scene
+    gt = np.stack([f.ground_truth[n].matrix for n in names])
+    pf = ParticleFilter(meshes, names, f, np.random.default_rng(0), FilterParams(particles=4, iterations=1),
+                        scorer=lambda T: np.zeros(len(T)))
+    sunk = gt.copy()
+    sunk[0, :3, 3] -= 0.03 * pf.plane.normal
+    deeper = gt.copy()
+    deeper[0, :3, 3] -= 0.05 * pf.plane.normal
+    T = np.stack([gt, sunk, sunk, deeper])
+    out = pf._constrained(T, np.zeros(4), [slice(0, 2), slice(2, 4)])
+    assert out[0] == 0.0 and out[1] == -np.inf
+    assert np.all(np.isfinite(out[2:])) and out[2] > out[3]
+    assert np.all(np.isinf(pf._constrained(T, np.zeros(4))[1:]))  # one batch: a feasible scene exists
