@@ -45,17 +45,53 @@ def _machine(device: str) -> str:
     return desc
 
 
+class DeviceCalls:
+    """Counts and times the filter's device calls (each returns its results to the host, so the time
+    of a call includes its synchronisation): the likelihood, the batched ICP, the constraint kernel.
+    What remains of a run's seconds is host work: NumPy, Python and set-up."""
+
+    def __init__(self) -> None:
+        from perception import icp, likelihood, particle_filter
+
+        self.targets = {"likelihood": (likelihood.SceneLikelihood, "evaluate"), "icp": (icp.SceneICP, "__call__"),
+                        "constraints": (particle_filter.ConstraintKernel, "__call__")}
+        self.calls = dict.fromkeys(self.targets, 0)
+        self.seconds = dict.fromkeys(self.targets, 0.0)
+
+    def __enter__(self) -> "DeviceCalls":
+        self._saved = {}
+        for key, (cls, name) in self.targets.items():
+            self._saved[key] = original = getattr(cls, name)
+
+            def timed(obj, *a, _f=original, _key=key, **k):
+                t = time.perf_counter()
+                try:
+                    return _f(obj, *a, **k)
+                finally:
+                    self.calls[_key] += 1
+                    self.seconds[_key] += time.perf_counter() - t
+
+            setattr(cls, name, timed)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for key, (cls, name) in self.targets.items():
+            setattr(cls, name, self._saved[key])
+
+
 def run_one(frame, names, meshes, device: str, particles: int, iterations: int, resolution, seed: int) -> dict:
     from perception.metrics import add_s, model_points
     from perception.particle_filter import ParticleFilterEstimator
 
     est = ParticleFilterEstimator(device=device, particles=particles, iterations=iterations, resolution=resolution)
-    t = time.perf_counter()
-    out = est.estimate(frame, names, np.random.default_rng(seed))
-    wall = time.perf_counter() - t
+    with DeviceCalls() as dev:
+        t = time.perf_counter()
+        out = est.estimate(frame, names, np.random.default_rng(seed))
+        wall = time.perf_counter() - t
     errs = {n: add_s(out.get(n).T_camera_object, frame.ground_truth[n], model_points(meshes[n])) for n in names}
     return {"particles": particles, "iterations": iterations, "seed": seed, "seconds": wall,
-            "filter_seconds": est.last_result.seconds, "stages": est.last_result.stages, "add_s_mm": {n: 1000 * e for n, e in errs.items()},
+            "filter_seconds": est.last_result.seconds, "stages": est.last_result.stages,
+            "device_calls": dev.calls, "device_seconds": dev.seconds, "add_s_mm": {n: 1000 * e for n, e in errs.items()},
             "all_below_1cm": bool(all(e < 0.01 for e in errs.values()))}
 
 
@@ -144,6 +180,7 @@ def main(argv: list[str] | None = None) -> int:
                 results.append(r)
                 errs = " ".join(f"{n}={e:.1f}" for n, e in r["add_s_mm"].items())
                 stages = " ".join(f"{k} {v:.2f}" for k, v in r["stages"].items())
+                stages += " | " + " ".join(f"{k} {r['device_calls'][k]}x {v:.2f}" for k, v in r["device_seconds"].items())
                 print(f"{label:40s} P={P:4d} N={N:4d} seed={seed} {r['seconds']:7.2f} s  ADD-S [mm] {errs}"
                       f"  {'OK' if r['all_below_1cm'] else 'MISS'}  [{stages}]", flush=True)
                 if os.environ.get("OUT"):  # after every run: a cut-off run keeps what it measured
