@@ -432,23 +432,40 @@ def load_frame(spec: str | os.PathLike) -> Frame:
     return read_frame(p)
 
 
-def load_meshes(frame: Frame, names) -> dict:
-    """trimesh meshes [m] for `names` from the frame's model paths (UnknownObjectError if absent)."""
+_MESHES: dict[tuple, object] = {}  # (resolved path, mtime_ns, size) -> trimesh mesh as read
+
+
+def _read_mesh(path: Path):
+    """The mesh at `path`, parsed once per process and file version (a changed file is read
+    again); a copy each call, so a caller may scale or move it."""
     import trimesh
 
+    st = path.stat()
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    if key not in _MESHES:
+        try:
+            mesh = trimesh.load(path, force="mesh", process=False)
+        except Exception as exc:
+            raise SceneFormatError(f"{path}: not a readable mesh ({exc})") from None
+        if len(getattr(mesh, "faces", ())) == 0:
+            raise SceneFormatError(f"{path}: not a readable mesh (no triangles)")
+        _MESHES[key] = mesh
+    return _MESHES[key].copy()
+
+
+def load_meshes(frame: Frame, names) -> dict:
+    """trimesh meshes [m] for `names` from the frame's model paths (UnknownObjectError if absent);
+    each file is parsed once per process (the look-again loop reads the same models every frame)."""
     from domain.errors import UnknownObjectError, choices_message
 
     out = {}
     for n in names:
         if n not in frame.model_paths:
             raise UnknownObjectError(choices_message("object", n, list(frame.model_paths)))
-        path = frame.model_paths[n]
-        if not Path(path).is_file():
+        path = Path(frame.model_paths[n])
+        if not path.is_file():
             raise InputFileError(f"mesh {path} of object {n!r} is missing")
-        try:
-            mesh = trimesh.load(path, force="mesh", process=False)
-        except Exception as exc:
-            raise SceneFormatError(f"{path}: not a readable mesh ({exc})") from None
+        mesh = _read_mesh(path)
         s = frame.mesh_scale(n)
         if s != 1.0:
             mesh.apply_scale(s)

@@ -346,12 +346,12 @@ class RenderScorer:
         self.max_particles = max_particles
 
     def _normals(self, depth: np.ndarray) -> np.ndarray | None:
-        try:
-            from perception.observation import estimate_normals
+        from perception.observation import estimate_normals, image_normals
 
+        try:
             return estimate_normals(depth, self.intrinsics, radius=0.015)
-        except ImportError:  # open3d absent: normals from depth gradients
-            return normals_from_depth(depth, self.intrinsics)
+        except ImportError:  # open3d absent (the GPU machine): normals from neighbouring pixels
+            return image_normals(depth, self.intrinsics)
 
     def __call__(self, T: np.ndarray) -> np.ndarray:
         out = np.empty(len(T))
@@ -361,27 +361,6 @@ class RenderScorer:
 
     def render(self, T: np.ndarray) -> np.ndarray:
         return self.likelihood.render(T)[0]
-
-
-def normals_from_depth(depth: np.ndarray, k: CameraIntrinsics) -> np.ndarray:
-    """Unit normals (H, W, 3) facing the camera from central differences of the back-projection
-    (0 where a neighbour is missing); the NumPy stand-in for open3d's PCA normals."""
-    d = np.asarray(depth, dtype=np.float64)
-    v, u = np.mgrid[0 : d.shape[0], 0 : d.shape[1]]
-    P = np.stack([(u - k.cx) / k.fx * d, (v - k.cy) / k.fy * d, d], -1)
-    du = np.zeros_like(P)
-    dv = np.zeros_like(P)
-    du[:, 1:-1] = P[:, 2:] - P[:, :-2]
-    dv[1:-1] = P[2:] - P[:-2]
-    n = np.cross(du, dv)
-    norm = np.linalg.norm(n, axis=-1, keepdims=True)
-    ok = (norm[..., 0] > 0) & (d > 0)
-    ok[:, 1:-1] &= (d[:, 2:] > 0) & (d[:, :-2] > 0)
-    ok[1:-1] &= (d[2:] > 0) & (d[:-2] > 0)
-    n = np.where(ok[..., None], n / np.where(norm > 0, norm, 1), 0.0)
-    flip = np.einsum("...i,...i->...", n, P) > 0
-    n[flip] *= -1
-    return n.astype(np.float32)
 
 
 # --- the filter -------------------------------------------------------------------------------

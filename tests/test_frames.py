@@ -132,3 +132,35 @@ def test_bop_scene(tmp_path):
         fr.read_bop_frame(scene, 4)
     with pytest.raises(InputFileError):
         fr.read_bop_frame(tmp_path / "none", 0)
+
+
+def test_load_meshes_reads_each_file_once_and_again_when_it_changes(tmp_path, monkeypatch):
+    import os
+
+    import trimesh
+
+    from domain.errors import UnknownObjectError
+
+    path = tmp_path / "box.obj"
+    trimesh.creation.box((0.1, 0.2, 0.3)).export(path)
+    f = fr.Frame(np.ones((4, 4), np.float32), CameraIntrinsics(4.0, 4.0, 2.0, 2.0, 4, 4),
+                 model_paths={"a": path, "b": path, "gone": tmp_path / "gone.obj", "bad": tmp_path / "bad.obj"},
+                 model_scales={"b": 0.5})
+    (tmp_path / "bad.obj").write_bytes(b"\x00garbage")
+    reads = []
+    real_load = trimesh.load
+    monkeypatch.setattr(trimesh, "load", lambda *a, **k: reads.append(a[0]) or real_load(*a, **k))
+    m = fr.load_meshes(f, ["a", "b"])
+    assert len(reads) == 1  # one file, parsed once
+    assert np.allclose(m["a"].extents, [0.1, 0.2, 0.3]) and np.allclose(m["b"].extents, [0.05, 0.1, 0.15])
+    m["a"].apply_scale(10.0)  # a caller's change stays with its copy
+    assert np.allclose(fr.load_meshes(f, ["a"])["a"].extents, [0.1, 0.2, 0.3]) and len(reads) == 1
+    trimesh.creation.box((0.4, 0.4, 0.4)).export(path)
+    os.utime(path, ns=(1, 1))  # a new version of the file, even within the clock's resolution
+    assert np.allclose(fr.load_meshes(f, ["a"])["a"].extents, [0.4, 0.4, 0.4]) and len(reads) == 2
+    with pytest.raises(InputFileError, match="gone"):
+        fr.load_meshes(f, ["gone"])
+    with pytest.raises(SceneFormatError, match="bad.obj"):
+        fr.load_meshes(f, ["bad"])
+    with pytest.raises(UnknownObjectError, match="nothing"):
+        fr.load_meshes(f, ["nothing"])
