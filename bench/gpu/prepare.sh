@@ -6,7 +6,8 @@
 #
 # Then two device calls, back to back:
 #   1. carry [".gpu/a"], command `bash .gpu/a/stage.sh`
-#   2. carry [".gpu/b", ".gpu/ycbv", ".gpu/synth20.tar.xz"], command `bash bench/gpu/run.sh`
+#   2. carry [".gpu/b", ".gpu/ycbv", ".gpu/synth20.tar.xz"], command `bash bench/gpu/run.sh [STEP...]`
+#   (then more calls of run.sh with other steps while the machine is warm: each installs in seconds)
 set -euo pipefail
 cd "$(git rev-parse --show-toplevel)"
 [[ -f .gpu/a/stage.sh && -f .gpu/b/install.sh ]] || ../shared/gpu/prepare-warp.sh
