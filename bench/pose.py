@@ -107,7 +107,9 @@ def _profile(frame, names, meshes, device, particles, iterations, resolution, se
     run_one(frame, names, meshes, device, particles, iterations, resolution, seed)
     prof.disable()
     buf = io.StringIO()
-    pstats.Stats(prof, stream=buf).sort_stats("cumulative").print_stats(r"perception|warp.*(launch|synchronize)", 30)
+    stats = pstats.Stats(prof, stream=buf)
+    stats.sort_stats("cumulative").print_stats(r"perception|warp.*(launch|synchronize|Mesh|zeros|array)", 50)
+    stats.sort_stats("tottime").print_stats(25)  # where the host's own seconds go
     text = f"# profile of {particles}x{iterations} seed {seed} on {device}\n" + buf.getvalue()
     if os.environ.get("OUT"):
         Path(os.environ["OUT"]).mkdir(parents=True, exist_ok=True)

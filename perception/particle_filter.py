@@ -45,7 +45,7 @@ resolution (about 140 px focal length by default).
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -201,6 +201,19 @@ class ShapePrior:
         outside = distance_transform_edt(~occ) * pitch
         inside = distance_transform_edt(occ) * pitch
         self.sdf = np.where(occ, -inside + 0.5 * pitch, outside - 0.5 * pitch)
+
+    def heights(self, R: np.ndarray, direction: np.ndarray) -> np.ndarray:
+        """Heights (n, H) of the hull vertices along `direction` (3,) (camera frame) with the model
+        turned by R (n, 3, 3): hull @ (R^T direction), one direction per pose instead of every
+        vertex turned."""
+        return np.einsum("nji,j->ni", R, direction) @ self.hull.T
+
+    @property
+    def tree(self):
+        """A KD-tree (scipy cKDTree) of the surface samples, model frame; built once."""
+        if "_tree" not in self.__dict__:
+            self._tree = cKDTree(self.points)
+        return self._tree
 
     def signed_distance(self, points_model: np.ndarray) -> np.ndarray:
         """Approximate signed distance [m] (< 0 inside) of model-frame points (..., 3)."""
@@ -457,9 +470,8 @@ class ParticleFilter:
         if not placed:
             self._fg_p = None
             return
-        surf = np.concatenate([self.priors[k].points @ T[k, :3, :3].T + T[k, :3, 3] for k in placed])
-        d, _ = cKDTree(surf).query(self.fg_cells, k=1)
-        w = np.where(d > 0.01, 1.0, 0.05)
+        d, _ = self._nearest_surface(T, placed, 0.01)
+        w = np.where(np.isfinite(d), 0.05, 1.0)
         self._fg_p = w / w.sum()
 
     def propose(self, k: int, n: int, at: np.ndarray | None = None, bottom: float | None = None) -> np.ndarray:
@@ -510,7 +522,7 @@ class ParticleFilter:
             R[rest] = self._face_down(k)[rng.integers(6, size=nr)]  # this model axis points into the table
             R[rest] = exp_so3(nrm[None] * rng.uniform(0, 2 * np.pi, size=(nr, 1))) @ R[rest]
             # drop onto the plane: lowest hull point at height 0
-            up = np.einsum("nij,hj->nhi", R[rest], prior.hull) @ nrm
+            up = prior.heights(R[rest], nrm)
             low = up.min(axis=1)
             if bottom is not None:
                 base = np.full(nr, float(bottom))
@@ -831,7 +843,7 @@ class ParticleFilter:
         top = float(self.plane.height(cells).max())
         yaw = self.rng.uniform(0, 2 * np.pi) + np.arange(yaws) * 2 * np.pi / yaws
         R = np.einsum("yij,fjk->yfik", exp_so3(nrm[None] * yaw[:, None]), self._face_down(k)).reshape(-1, 3, 3)
-        up = np.einsum("nij,hj->nhi", R, prior.hull) @ nrm  # hull heights above the centre
+        up = prior.heights(R, nrm)  # hull heights above the centre
         low, extent = up.min(axis=1), up.max(axis=1) - up.min(axis=1)
         stacked = top > extent + 0.015
         R, low = np.concatenate([R, R[stacked]]), np.concatenate([low, low[stacked]])
@@ -942,9 +954,8 @@ class ParticleFilter:
         """The largest (up to `max_clusters`) connected clusters of at least `min_cells` foreground
         cells (each (n, 3) [m], camera frame) farther than 1.5 cm from every object's surface in
         scene T (K, 4, 4): the regions the estimate leaves unexplained."""
-        surf = np.concatenate([q.points @ T[k, :3, :3].T + T[k, :3, 3] for k, q in enumerate(self.priors)])
-        d, _ = cKDTree(surf).query(self.fg_cells, k=1)
-        cells = self.fg_cells[d > 0.015]
+        d, _ = self._nearest_surface(T, range(len(self.priors)), 0.015)
+        cells = self.fg_cells[~np.isfinite(d)]
         if len(cells) < min_cells:
             return []
         labels = _components(cells, self.params.cluster_radius)
@@ -952,13 +963,18 @@ class ParticleFilter:
         order = [c for c in np.argsort(-counts) if counts[c] >= min_cells]
         return [cells[labels == c] for c in order[:max_clusters]]
 
-    def _owned_cells(self, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Per foreground cell: the distance [m] to the nearest object surface of scene T (K, 4, 4)
-        and that object's index."""
-        surf = [q.points @ T[k, :3, :3].T + T[k, :3, 3] for k, q in enumerate(self.priors)]
-        owner = np.concatenate([np.full(len(x), k) for k, x in enumerate(surf)])
-        d, j = cKDTree(np.concatenate(surf)).query(self.fg_cells, k=1)
-        return d, owner[j]
+    def _nearest_surface(self, T: np.ndarray, objects: Iterable[int], bound: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+        """Per foreground cell: the distance [m] to the nearest surface sample of `objects` in
+        scene T (K, 4, 4), and that object's index; inf and -1 where none lies within `bound` [m].
+        The cells go into each object's model frame, against the prior's KD-tree built once."""
+        d = np.full(len(self.fg_cells), np.inf)
+        owner = np.full(len(self.fg_cells), -1)
+        for k in objects:
+            local = (self.fg_cells - T[k, :3, 3]) @ T[k, :3, :3]
+            dk, _ = self.priors[k].tree.query(local, k=1, distance_upper_bound=bound)
+            closer = dk < d
+            d[closer], owner[closer] = dk[closer], k
+        return d, owner
 
     def _seed_candidates(self, k: int, cells: np.ndarray, T: np.ndarray, park: Sequence[int] = ()) -> np.ndarray:
         """Scenes (M, K, 4, 4): object k of scene T (K, 4, 4) re-seeded over the observed `cells`
@@ -986,7 +1002,7 @@ class ParticleFilter:
             return lambda T: Step(self._seed_candidates(k, cells, T, park), k, not park, list(park))
 
         def moves(T: np.ndarray) -> list:
-            d, own = self._owned_cells(T)
+            d, own = self._nearest_surface(T, range(K), 0.01)
             region = []  # per object: the connected cluster holding most of the points it explains
             for k in range(K):
                 mine = (own == k) & (d < 0.01)

@@ -40,20 +40,34 @@ def depth_points(depth: np.ndarray, intrinsics: CameraIntrinsics, stride: int = 
     return np.stack([x, y, z], axis=1)
 
 
-def _ransac_numpy(points: np.ndarray, threshold: float, iterations: int, rng: np.random.Generator):
-    best, best_count = None, -1
+def _inlier_counts(points: np.ndarray, nrm: np.ndarray, d: np.ndarray, threshold: float, chunk: int = 64) -> np.ndarray:
+    """Per plane (nrm (m, 3), d (m,)): how many `points` lie within `threshold` of it."""
+    return np.concatenate([np.count_nonzero(np.abs(points @ nrm[i : i + chunk].T + d[i : i + chunk]) < threshold, axis=0)
+                           for i in range(0, len(nrm), chunk)])
+
+
+def _ransac_numpy(points: np.ndarray, threshold: float, iterations: int, rng: np.random.Generator,
+                  preview: int = 4000, finalists: int = 16):
+    """Three-point RANSAC: the plane (unit normal, offset) through the sample with the most points
+    within `threshold`, the first such on a tie; None if every sample is degenerate. The samples
+    are drawn one by one (the generator's sequence); all are counted on an evenly strided
+    `preview` of the points, and the `finalists` best of those on all the points."""
     n = len(points)
-    for _ in range(iterations):
-        a, b, c = points[rng.choice(n, 3, replace=False)]
-        nrm = np.cross(b - a, c - a)
-        s = np.linalg.norm(nrm)
-        if s < 1e-12:
-            continue
-        nrm /= s
-        count = int(np.count_nonzero(np.abs((points - a) @ nrm) < threshold))
-        if count > best_count:
-            best, best_count = (nrm, -float(nrm @ a)), count
-    return best
+    picks = np.stack([rng.choice(n, 3, replace=False) for _ in range(iterations)])
+    a, b, c = points[picks[:, 0]], points[picks[:, 1]], points[picks[:, 2]]
+    nrm = np.cross(b - a, c - a)
+    s = np.linalg.norm(nrm, axis=1)
+    ok = s >= 1e-12
+    nrm, a = nrm[ok] / s[ok, None], a[ok]
+    if not len(nrm):
+        return None
+    d = -np.einsum("ij,ij->i", nrm, a)
+    if n > 2 * preview and len(nrm) > finalists:
+        rough = _inlier_counts(points[:: n // preview], nrm, d, threshold)
+        keep = np.sort(np.argsort(-rough, kind="stable")[:finalists])  # in draw order: ties go to the first
+        nrm, d = nrm[keep], d[keep]
+    i = int(np.argmax(_inlier_counts(points, nrm, d, threshold)))
+    return nrm[i], float(d[i])
 
 
 def fit_support_plane(

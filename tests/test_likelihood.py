@@ -294,9 +294,15 @@ def _cuda_count() -> int:
 @pytest.mark.parametrize("strategy", ["roi", "raster"])
 def test_cuda_graphs_with_padded_batches_match_the_cpu(library, meshes, strategy) -> None:
     """On a GPU (CUDA graphs, batches padded to a few sizes): the CPU's scores, for batch sizes
-    that share a graph and sizes that do not, in any order."""
-    names, Ts, (obs_d, obs_n), T = _observed_scene(library, meshes, 10, 40)
+    that share a graph and sizes that do not, in any order. The observation is the CPU renderer's
+    view of a random scene (GPU machines may lack open3d, the independent renderer)."""
+    rng = np.random.default_rng(10)
+    names, Ts = list(library.names), support_frame()
+    T_true = random_particles(rng, 1, len(names))
+    T = particles_around(rng, T_true, 40)
     cpu = SceneLikelihood(library, names, INTRINSICS, 40, T_camera_support=Ts, strategy=strategy)
+    depth, normals = cpu.render(T_true)
+    obs_d, obs_n = depth[0], normals[0]
     gpu = SceneLikelihood(library, names, INTRINSICS, 40, T_camera_support=Ts, strategy=strategy, device="cuda:0")
     assert gpu.pad_batches and gpu.use_graph
     for lik in (cpu, gpu):

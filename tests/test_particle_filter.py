@@ -54,6 +54,33 @@ def test_shape_prior_signed_distance_of_a_box():
     assert np.isclose(prior.radius, np.linalg.norm([0.05, 0.03, 0.02]))
 
 
+def test_shape_prior_hull_heights_match_turning_every_vertex():
+    prior = ShapePrior(trimesh.creation.cylinder(0.03, 0.1), np.random.default_rng(0))
+    R = random_rotations(7, np.random.default_rng(1))
+    up = np.array([0.2, -0.9, 0.3]) / np.linalg.norm([0.2, -0.9, 0.3])
+    np.testing.assert_allclose(prior.heights(R, up), np.einsum("nij,hj->nhi", R, prior.hull) @ up, atol=1e-12)
+
+
+def test_nearest_surface_matches_a_brute_force_search(scene):
+    """Per foreground cell, the nearest surface sample over the given objects (their model-frame
+    trees) and its owner, against all distances computed; beyond the bound: inf and -1."""
+    f, names, meshes = scene
+    pf = ParticleFilter(meshes, names, f, np.random.default_rng(0), FilterParams(particles=4, iterations=1),
+                        scorer=lambda T: np.zeros(len(T)))
+    T = np.stack([f.ground_truth[n].matrix for n in names])
+    T[1, :3, 3] += [0.01, -0.005, 0.0]
+    surf = [q.points @ T[k, :3, :3].T + T[k, :3, 3] for k, q in enumerate(pf.priors)]
+    dist = np.stack([np.linalg.norm(pf.fg_cells[:, None] - x[None], axis=2).min(axis=1) for x in surf])
+    for objects, bound in (([0, 1], np.inf), ([1], np.inf), ([0, 1], 0.01)):
+        d, owner = pf._nearest_surface(T, objects, bound)
+        want = dist[objects].min(axis=0)
+        within = want < bound
+        np.testing.assert_allclose(d[within], want[within], atol=1e-9)
+        assert np.all(np.isinf(d[~within])) and np.all(owner[~within] == -1)
+        np.testing.assert_array_equal(owner[within], np.asarray(objects)[dist[objects].argmin(axis=0)][within])
+    assert 0 < np.isfinite(pf._nearest_surface(T, [0, 1], 0.01)[0]).sum() < len(pf.fg_cells)
+
+
 def test_downsample_depth_takes_the_median_of_valid_readings():
     d = np.zeros((4, 4), np.float32)
     d[:2, :2] = [[1.0, 2.0], [0.0, 6.0]]
