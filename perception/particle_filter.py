@@ -240,10 +240,11 @@ def _mesh_key(mesh) -> str:
 class ConstraintKernel:
     """`ParticleFilter.violation` as one Warp launch (`kernels.scene_violation`) on `device`: the
     shape priors, plane and depth uploaded once; per call only the poses go over, into buffers
-    that grow to the largest batch seen (no per-iteration allocation beyond that)."""
+    made for `capacity` scenes that grow to the largest batch seen (no per-iteration allocation
+    beyond that)."""
 
     def __init__(self, priors: Sequence[ShapePrior], plane: SupportPlane, frame: Frame, min_visible: float,
-                 device: str = "cpu") -> None:
+                 device: str = "cpu", capacity: int = 0) -> None:
         import warp as wp
 
         self.wp, self.device = wp, wp.get_device(device)
@@ -272,19 +273,24 @@ class ConstraintKernel:
         self.K = K
         self._cap = 0
         self.staged = dev.is_cuda  # poses through pinned host buffers and copies (the CPU reads them in place)
+        if capacity > 0:  # the buffers up front (pinned allocations are slow), not as batches grow
+            self._grow(int(capacity))
 
     def _grow(self, P: int) -> None:
         wp, dev, K = self.wp, self.device, self.K
         self._cap = P
-        self._R = wp.zeros((P, K), dtype=wp.mat33, device=dev)
-        self._t = wp.zeros((P, K), dtype=wp.vec3, device=dev)
-        self._out = wp.zeros((P, K), dtype=float, device=dev)
-        self._active = wp.zeros((P, K), dtype=wp.int32, device=dev)
         pinned = dev.is_cuda
         self._active_host = wp.zeros((P, K), dtype=wp.int32, device="cpu", pinned=pinned)
         self._R_host = wp.zeros((P, K), dtype=wp.mat33, device="cpu", pinned=pinned)
         self._t_host = wp.zeros((P, K), dtype=wp.vec3, device="cpu", pinned=pinned)
         self._out_host = wp.zeros((P, K), dtype=float, device="cpu", pinned=pinned)
+        if self.staged:  # device twins; on the CPU the kernel reads and writes the host buffers
+            self._R = wp.zeros((P, K), dtype=wp.mat33, device=dev)
+            self._t = wp.zeros((P, K), dtype=wp.vec3, device=dev)
+            self._out = wp.zeros((P, K), dtype=float, device=dev)
+            self._active = wp.zeros((P, K), dtype=wp.int32, device=dev)
+        else:
+            self._R, self._t, self._out, self._active = self._R_host, self._t_host, self._out_host, self._active_host
 
     def __call__(self, T: np.ndarray, active: np.ndarray) -> np.ndarray:
         """Worst violation [m] per scene (P,) of poses T (P, K, 4, 4), before the tolerance, of
@@ -297,9 +303,7 @@ class ConstraintKernel:
         self._t_host.numpy()[:P] = T[:, :, :3, 3]
         self._active_host.numpy()[:P] = active
         R, t, act, out = self._R[:P], self._t[:P], self._active[:P], self._out[:P]
-        if not self.staged:
-            R, t, act = self._R_host[:P], self._t_host[:P], self._active_host[:P]
-        else:
+        if self.staged:
             wp.copy(self._R, self._R_host, count=P * self.K)
             wp.copy(self._t, self._t_host, count=P * self.K)
             wp.copy(self._active, self._active_host, count=P * self.K)
@@ -307,12 +311,10 @@ class ConstraintKernel:
 
         wp.launch(kernels.scene_violation, dim=(P, self.K), inputs=[R, t, act, *self.consts, *self.scalars],
                   outputs=[out], device=self.device)
-        host = None if self.staged else out.numpy()
-        if host is None:
+        if self.staged:
             wp.copy(self._out_host, self._out, count=P * self.K)
             wp.synchronize_device(self.device)
-            host = self._out_host.numpy()[:P]
-        return host.max(axis=1).astype(np.float64)
+        return self._out_host.numpy()[:P].max(axis=1).astype(np.float64)
 
 
 # --- scorers ----------------------------------------------------------------------------------
@@ -421,7 +423,8 @@ class ParticleFilter:
                                   res, device)
         self.scorer = scorer
         dev = scorer.likelihood.device.alias if isinstance(scorer, RenderScorer) else device
-        self.constraint_kernel = ConstraintKernel(self.priors, self.plane, frame, params.min_visible, str(dev))
+        self.constraint_kernel = ConstraintKernel(self.priors, self.plane, frame, params.min_visible, str(dev),
+                                                  capacity=max(params.particles, params.score_batch))
         from perception.icp import SceneICP
 
         # batched ICP: Warp kernels (one CUDA graph per batch shape) on a GPU, KD-trees on the CPU
