@@ -449,6 +449,8 @@ def _read_mesh(path: Path):
             raise SceneFormatError(f"{path}: not a readable mesh ({exc})") from None
         if len(getattr(mesh, "faces", ())) == 0:
             raise SceneFormatError(f"{path}: not a readable mesh (no triangles)")
+        if len(_MESHES) >= 64:  # a long-running process with many models keeps the latest 64
+            _MESHES.pop(next(iter(_MESHES)))
         _MESHES[key] = mesh
     return _MESHES[key].copy()
 
