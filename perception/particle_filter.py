@@ -47,6 +47,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
@@ -208,12 +209,10 @@ class ShapePrior:
         vertex turned."""
         return np.einsum("nji,j->ni", R, direction) @ self.hull.T
 
-    @property
-    def tree(self):
-        """A KD-tree (scipy cKDTree) of the surface samples, model frame; built once."""
-        if "_tree" not in self.__dict__:
-            self._tree = cKDTree(self.points)
-        return self._tree
+    @cached_property
+    def tree(self) -> cKDTree:
+        """A KD-tree of the surface samples, model frame; built once."""
+        return cKDTree(self.points)
 
     def signed_distance(self, points_model: np.ndarray) -> np.ndarray:
         """Approximate signed distance [m] (< 0 inside) of model-frame points (..., 3)."""

@@ -10,40 +10,40 @@ bash .gpu/b/install.sh >/dev/null || { echo "warp install failed (was .gpu/a sta
 export PYTHONPATH=/tmp/site:$PWD
 quiet() { grep -v "^Module \|^Warp \|^   \|^$\|Kernel cache\|CUDA Toolkit\|Devices:"; }
 R=.gpu/ycbv/000001
-for step in "${@:-tests real baseline profile synth seed blas1 unpadded}"; do
-  for s in $step; do
-    echo "## $s"
-    case $s in
-      tests)  # the CUDA-only tests, where pytest is there
-        if python3 -c "import pytest" 2>/dev/null; then
-          python3 -m pytest -q -p no:cacheprovider tests/test_icp.py tests/test_likelihood.py -k cuda 2>&1 | tail -2
-        else echo "no pytest on this machine"; fi ;;
-      real)
-        OUT=$OUT/real python3 -m bench.pose --device cuda:0 --frame $R --config 200x120 --config 100x60 \
-          --config 50x20 --config 20x10 --seeds 2 2>&1 | quiet | tail -13 ;;
-      baseline)  # A/B: the real-frame runs of an older tree, put in .gpu/old by
-        # `git archive REV perception bench domain | tar x -C .gpu/old` (carry .gpu/old too)
-        [[ -d .gpu/old ]] || { echo "no .gpu/old"; continue; }
-        (cd .gpu/old && OUT=$OUT/baseline PYTHONPATH=/tmp/site:$PWD python3 -m bench.pose --device cuda:0 \
-          --frame ../ycbv/000001 --config 100x60 --config 50x20 --seeds 2 2>&1 | quiet | tail -3) ;;
-      profile)
-        OUT=$OUT/profile timeout 120 python3 -m bench.pose --device cuda:0 --frame $R --config 100x60 --seeds 1 \
-          --profile 2>&1 | quiet | grep -v "^ *[0-9]" | tail -3 ;;
-      synth)
-        mkdir -p /tmp/s20 && tar xJf .gpu/synth20.tar.xz -C /tmp/s20
-        frames=$(for i in $(seq -f %03g 0 19); do echo --frame /tmp/s20/synth-0-$i; done)
-        configs=$(for c in ${SYNTH_CONFIGS:-100x60 50x20}; do echo --config $c; done)
-        OUT=$OUT/synth timeout "${SYNTH_S:-180}" python3 -m bench.pose --device cuda:0 $frames $configs --seeds 1 \
-          2>&1 | quiet | tail -42 ;;
-      seed)
-        OUT=$OUT/seed python3 -m bench.pose --device cuda:0 --frame $R --config 625x400 --seeds 1 2>&1 | quiet | tail -2 ;;
-      blas1)  # A/B: NumPy's BLAS on one thread (the host's small products on a 16-core machine)
-        OUT=$OUT/blas1 OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 python3 -m bench.pose --device cuda:0 \
-          --frame $R --config 100x60 --config 50x20 --seeds 2 2>&1 | quiet | tail -3 ;;
-      unpadded)
-        OUT=$OUT/unpadded python3 -m bench.pose --device cuda:0 --frame $R --config 100x60 --seeds 1 --unpadded \
-          2>&1 | quiet | tail -2 ;;
-      *) echo "unknown step $s (steps: tests real baseline profile synth seed blas1 unpadded)"; exit 2 ;;
-    esac
-  done
+steps=("$@")
+(( ${#steps[@]} )) || steps=(tests real baseline profile synth seed blas1 unpadded)
+for s in "${steps[@]}"; do
+  echo "## $s"
+  case $s in
+    tests)  # the CUDA-only tests, where pytest is there
+      if python3 -c "import pytest" 2>/dev/null; then
+        python3 -m pytest -q -p no:cacheprovider tests/test_icp.py tests/test_likelihood.py -k cuda 2>&1 | tail -2
+      else echo "no pytest on this machine"; fi ;;
+    real)
+      OUT=$OUT/real python3 -m bench.pose --device cuda:0 --frame $R --config 200x120 --config 100x60 \
+        --config 50x20 --config 20x10 --seeds 2 2>&1 | quiet | tail -13 ;;
+    baseline)  # A/B: the real-frame runs of an older tree, put in .gpu/old by
+      # `git archive REV perception bench domain | tar x -C .gpu/old` (carry .gpu/old too)
+      [[ -d .gpu/old ]] || { echo "no .gpu/old"; continue; }
+      (cd .gpu/old && OUT=$OUT/baseline PYTHONPATH=/tmp/site:$PWD python3 -m bench.pose --device cuda:0 \
+        --frame ../ycbv/000001 --config 100x60 --config 50x20 --seeds 2 2>&1 | quiet | tail -3) ;;
+    profile)
+      OUT=$OUT/profile timeout 120 python3 -m bench.pose --device cuda:0 --frame $R --config 100x60 --seeds 1 \
+        --profile 2>&1 | quiet | grep -v "^ *[0-9]" | tail -3 ;;
+    synth)
+      mkdir -p /tmp/s20 && tar xJf .gpu/synth20.tar.xz -C /tmp/s20
+      frames=$(for i in $(seq -f %03g 0 19); do echo --frame /tmp/s20/synth-0-$i; done)
+      configs=$(for c in ${SYNTH_CONFIGS:-100x60 50x20}; do echo --config $c; done)
+      OUT=$OUT/synth timeout "${SYNTH_S:-180}" python3 -m bench.pose --device cuda:0 $frames $configs --seeds 1 \
+        2>&1 | quiet | tail -42 ;;
+    seed)
+      OUT=$OUT/seed python3 -m bench.pose --device cuda:0 --frame $R --config 625x400 --seeds 1 2>&1 | quiet | tail -2 ;;
+    blas1)  # A/B: NumPy's BLAS on one thread (the host's small products on a 16-core machine)
+      OUT=$OUT/blas1 OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 python3 -m bench.pose --device cuda:0 \
+        --frame $R --config 100x60 --config 50x20 --seeds 2 2>&1 | quiet | tail -3 ;;
+    unpadded)
+      OUT=$OUT/unpadded python3 -m bench.pose --device cuda:0 --frame $R --config 100x60 --seeds 1 --unpadded \
+        2>&1 | quiet | tail -2 ;;
+    *) echo "unknown step $s (steps: tests real baseline profile synth seed blas1 unpadded)"; exit 2 ;;
+  esac
 done
