@@ -29,6 +29,7 @@ bench: install
 	$(PY) -m bench.motion
 	$(PY) -m bench.likelihood --device cpu
 	$(PY) -m bench.pose
+	$(PY) -m bench.pose_host
 
 clean:
 	rm -rf $(VENV) *.egg-info
