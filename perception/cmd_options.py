@@ -1,0 +1,207 @@
+"""The estimator options every subcommand that runs an estimator shares (`perceive`, `eval-pose`,
+`ground`, `run`): their argparse types and checks, the estimator they name, Warp's messages kept
+off stdout, the input notes, and the progress bar (`run_estimator`). `perception.commands`
+re-exports the public names; heavy modules load inside the functions."""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import threading
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+FOCAL_PX = 140.0  # FilterParams.focal: the likelihood's target focal length [px] (kept in step by a test)
+
+
+def _int_at_least(lo: int):
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if v < lo:
+            raise argparse.ArgumentTypeError(f"must be at least {lo}, got {v}")
+        return v
+
+    parse.__name__ = f"integer >= {lo}"
+    return parse
+
+
+non_negative_int = _int_at_least(0)
+"""The argparse type of every `--seed` (numpy's default_rng takes no negative seed) and every count
+that may be 0: anything else is a one-line usage error (exit 2)."""
+
+_DEVICE = re.compile(r"cpu|cuda(:[0-9]+)?")
+
+
+def check_device(name: str) -> None:
+    """An UnknownChoiceError (exit 11) unless `name` is a Warp device name (cpu, cuda, cuda:N);
+    checked before any frame is read or Warp starts, so a typo prints one line and nothing else."""
+    from goalscene.domain.errors import UnknownChoiceError
+
+    if not _DEVICE.fullmatch(name):
+        raise UnknownChoiceError(f"unknown device {name!r}; valid: cpu, cuda, cuda:N")
+
+
+def _resolution(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0 < v <= 1:
+        raise argparse.ArgumentTypeError(f"must be in (0, 1], got {v}")
+    return v
+
+
+def add_estimator_options(p: argparse.ArgumentParser) -> None:
+    """--estimator, --device, --particles, --iterations, --resolution, --seed, --quiet; every budget
+    is checked here, so a nonsensical one is a one-line usage error (exit 2)."""
+    p.add_argument(
+        "--estimator", default="particle-filter", help="perception plugin (entry point group goalscene.perception)"
+    )
+    p.add_argument("--device", default="cpu", help="Warp device for the likelihood: cpu, cuda, cuda:0")
+    p.add_argument(
+        "--particles", type=_int_at_least(2), default=None, metavar="N", help="particles, >= 2 (default 625)"
+    )
+    p.add_argument(
+        "--iterations", type=_int_at_least(1), default=None, metavar="N", help="filter iterations, >= 1 (default 400)"
+    )
+    p.add_argument(
+        "--resolution",
+        type=_resolution,
+        default=None,
+        metavar="SCALE",
+        help="likelihood image scale of the frame's, in (0, 1] (default: depends on the focal length: the "
+        f"block size that brings it nearest {FOCAL_PX:.0f} px, e.g. 1/8 for YCB-Video's 1066 px, "
+        "1/4 for a 570 px PrimeSense)",
+    )
+    p.add_argument(
+        "--seed",
+        type=non_negative_int,
+        default=0,
+        help="seed of the estimator's random generator (numpy default_rng): the same seed, frame and "
+        "device give the same estimate (default 0)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no Warp messages")
+
+
+def estimator_from_args(args):
+    """The estimator the options of `add_estimator_options` name (Warp's messages sent to stderr,
+    or silenced with --quiet, before Warp starts)."""
+    from goalscene.perception.plugin import load_estimator
+
+    check_device(args.device)
+    configure_warp(args.quiet)
+    opts = {"particles": args.particles, "iterations": args.iterations, "resolution": args.resolution}
+    if args.estimator == "particle-filter":
+        return load_estimator(args.estimator, device=args.device, **{k: v for k, v in opts.items() if v is not None})
+    return load_estimator(args.estimator, device=args.device)
+
+
+class _StderrLogger:
+    """Warp's logger with its info (start-up banner, module loads) on stderr, not stdout."""
+
+    def debug(self, message: str) -> None:
+        print(message, file=sys.stderr)
+
+    info = debug
+
+    def warning(self, message: str, category=None, stacklevel: int = 1) -> None:
+        warnings.warn(message, category, stacklevel=stacklevel + 1)
+
+    def error(self, message: str) -> None:
+        print(f"Warp Error: {message}", file=sys.stderr)
+
+
+def configure_warp(quiet: bool) -> None:
+    """Keep stdout for results: Warp's banner and module lines go to stderr, or nowhere with
+    `quiet` (then Warp starts here, its native library's start-up warnings, such as "no CUDA
+    driver" on a CPU machine, held back too). A no-op without Warp; call before Warp starts."""
+    try:
+        import warp as wp
+    except ImportError:
+        return
+    if hasattr(wp, "set_logger"):
+        wp.set_logger(_StderrLogger())
+        wp.config.log_level = wp.LOG_WARNING if quiet else wp.LOG_INFO
+    else:  # older Warp prints to stdout: silence it
+        wp.config.quiet = True  # type: ignore[attr-defined]
+    if quiet:
+        with _native_stderr_silenced():
+            wp.init()
+
+
+@contextmanager
+def _native_stderr_silenced() -> Iterator[None]:
+    """File descriptor 2 pointed at /dev/null (what a C library prints there is dropped)."""
+    import os
+
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
+@contextmanager
+def data_notes() -> Iterator[None]:
+    """Notes about the input (e.g. rounded rotations projected onto SO(3)) as one line each on
+    stderr: ``goalscene: note: ...``."""
+    from goalscene.perception.frames import RotationProjectedWarning
+
+    with warnings.catch_warnings():
+        shown = warnings.showwarning
+
+        def show(message, category, filename, lineno, file=None, line=None):
+            if issubclass(category, RotationProjectedWarning):
+                print(f"goalscene: note: {message}", file=sys.stderr)
+            else:
+                shown(message, category, filename, lineno, file, line)
+
+        warnings.showwarning = show
+        yield
+
+
+def run_estimator(est, frame, names, seed: int, quiet: bool, label: str = "", position: int = 0):
+    """`est.estimate` with a tqdm bar on stderr. The bar follows the estimator's progress calls
+    (`plugin.Progress`: done, total, score, and the stage where the estimator names it); once the
+    iterations are done it says the estimate is being finished, and its clock keeps running until
+    the estimate returns, so no stage passes silently."""
+    import numpy as np
+    from tqdm import tqdm
+
+    bar = tqdm(total=1, desc=label or "perceive", file=sys.stderr, disable=quiet, leave=False, position=position)
+    lock, stop = threading.Lock(), threading.Event()
+
+    def progress(i, n, score, *, stage: str = ""):
+        with lock:
+            bar.total, bar.n = n, i
+            finishing = i >= n and not stage  # an estimator that counts no work after its iterations
+            note = stage or ("finishing (moves, refinement)" if finishing else "")
+            if finishing:  # tqdm would claim 00:00 left: say that it is not known
+                bar.bar_format = "{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}, time left unknown{postfix}]"
+            bar.set_postfix_str(f"score={score:.1f}" + (f", {note}" if note else ""), refresh=False)
+            bar.refresh()
+
+    def tick() -> None:  # the elapsed time stays honest while a stage makes no progress calls
+        while not stop.wait(1.0):
+            with lock:
+                bar.refresh()
+
+    ticker = threading.Thread(target=tick, daemon=True)
+    if not quiet:
+        ticker.start()
+    try:
+        return est.estimate(frame, names, np.random.default_rng(seed), progress=progress)
+    finally:
+        stop.set()
+        if not quiet:
+            ticker.join()
+        bar.close()
