@@ -101,6 +101,13 @@ class GraspError(GoalsceneError):
     exit_code = 15
 
 
+class PerceptionBudgetError(PerceptionError):
+    """The time budget of a pose estimate (`--budget`) ran out before its first whole-scene
+    hypothesis (every object placed once): the message names the budget and how far it got."""
+
+    exit_code = 16
+
+
 def choices_message(kind: str, name: str, valid: list[str] | tuple[str, ...]) -> str:
     """`unknown engine 'x'; valid: a, b, c` — the shape of every unknown-choice message."""
     return f"unknown {kind} {name!r}; valid: {', '.join(sorted(valid))}"
