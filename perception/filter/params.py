@@ -72,7 +72,10 @@ class FilterParams:
     particles), so that a first object put in the wrong place need not doom the rest;
     icp_iterations, icp_max_distance: the refinement's iterations and correspondence distance [m];
     score_batch: the most scenes one likelihood call scores (the moves batch thousands; a larger
-    batch is split; at least `particles`).
+    batch is split; at least `particles`);
+    budget: the time budget of an estimate [s] (None: none), at most `budget.MAX_BUDGET`: the
+    stages stop at their next check once it is spent and the best whole-scene hypothesis so far is
+    the estimate (`perception.filter.budget`; the estimator counts its set-up in it).
     """
 
     particles: int = 625
@@ -104,9 +107,13 @@ class FilterParams:
     icp_iterations: int = 30
     icp_max_distance: float = 0.02
     score_batch: int = 2048
+    budget: float | None = None
 
     def __post_init__(self) -> None:
         if self.particles < 2 or self.iterations < 1:
             raise ValueError(f"need at least 2 particles and 1 iteration, got {self.particles}, {self.iterations}")
         if self.resolution is not None and not 0 < self.resolution <= 1:
             raise ValueError(f"resolution must be in (0, 1], got {self.resolution}")
+        from goalscene.perception.filter.budget import check_budget
+
+        check_budget(self.budget)

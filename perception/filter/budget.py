@@ -1,0 +1,157 @@
+"""The filter's time budget (`Deadline`) and its progress over every stage (`WorkMeter`).
+
+A budget makes the filter an anytime estimator: its stages check the deadline between device calls
+and stop there, returning the best whole-scene hypothesis found so far. The progress reported to a
+`plugin.Progress` counts every stage's work in iteration-equivalents, each kind of work (a filter
+iteration, an object's multi-start, a refined-hypothesis injection, a round of global moves, the
+final refinement) costed by its own measured seconds once one has run, so that the bar's elapsed-time
+extrapolation is an honest time estimate; with a budget, the bar also runs against the clock.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from collections.abc import Callable, Mapping
+
+from goalscene.perception.plugin import Progress
+
+Clock = Callable[[], float]
+"""Seconds on a monotonic clock (default `time.monotonic`; tests pass a fake one)."""
+
+MAX_BUDGET = 86400.0
+"""The largest budget [s] (a day, as the planner's `--timeout`): beyond it (or inf) is an error."""
+
+# The prior cost of one piece of each kind of work, in filter iterations (measured on the CPU; each
+# kind's own measured seconds replace it once a piece of that kind has run, see `WorkMeter.rate`).
+PRIOR_UNITS = {"iteration": 1.0, "multistart": 30.0, "inject": 5.0, "moves": 30.0, "moves-last": 45.0, "refine": 5.0}
+# Where a kind has not run yet, the kind whose measured rate (seconds per prior unit) stands in for it.
+LIKE = {"moves-last": "moves", "moves": "multistart", "inject": "multistart", "refine": "multistart"}
+
+
+def check_budget(seconds: float | None) -> None:
+    """ValueError unless `seconds` is None (no budget) or a finite number in (0, MAX_BUDGET] [s]."""
+    if seconds is None:
+        return
+    if not (isinstance(seconds, (int, float)) and math.isfinite(seconds) and 0 < seconds <= MAX_BUDGET):
+        raise ValueError(f"the budget must be a number of seconds in (0, {MAX_BUDGET:.0f}], got {seconds!r}")
+
+
+class Deadline:
+    """A time budget of `seconds` [s] counted from this object's creation on `clock`; None: no
+    budget (never expires)."""
+
+    def __init__(self, seconds: float | None = None, clock: Clock = time.monotonic) -> None:
+        check_budget(seconds)
+        self.seconds = None if seconds is None else float(seconds)
+        self.clock = clock
+        self.start = clock()
+
+    def elapsed(self) -> float:
+        """Seconds since the start."""
+        return self.clock() - self.start
+
+    def expired(self) -> bool:
+        """Whether the budget is spent (never without one)."""
+        return self.seconds is not None and self.elapsed() >= self.seconds
+
+    def fraction(self) -> float:
+        """The spent share of the budget, in [0, 1] (0 without one)."""
+        if self.seconds is None:
+            return 0.0
+        return min(1.0, max(0.0, self.elapsed() / self.seconds))
+
+
+class WorkMeter:
+    """A run's progress in iteration-equivalents over every stage, reported to `progress`.
+
+    `plan` counts the pieces of work of each kind the run will do (`PRIOR_UNITS`' kinds). Each
+    `done(kind)` closes a piece: its seconds are the clock's since the previous piece closed (so
+    host work between device calls is counted too). The remaining work is costed at each kind's
+    measured seconds per piece, or, before one has run, at its prior units times the measured rate
+    of a like kind (`LIKE`, then any kind measured). `total` is the whole run's predicted cost in
+    iterations and `done` the spent share of it (with a budget, the spent share of the budget where
+    that is larger): done never decreases, stays below total until `finish`, which reports
+    done == total once."""
+
+    def __init__(
+        self,
+        progress: Progress | None,
+        plan: Mapping[str, int],
+        deadline: Deadline | None = None,
+        clock: Clock | None = None,
+    ) -> None:
+        self.progress = progress
+        self.deadline = deadline if deadline is not None else Deadline(None)
+        self.clock = clock if clock is not None else self.deadline.clock
+        self.remaining = Counter({k: int(n) for k, n in plan.items() if n > 0})
+        self.spent: dict[str, float] = {}  # kind -> seconds of its closed pieces
+        self.count: Counter = Counter()  # kind -> closed pieces
+        self.last = self.clock()
+        self.reported = (0, 1)
+        self.finished = False
+
+    def expired(self) -> bool:
+        """Whether the deadline has passed (the stages stop at their next check)."""
+        return self.deadline.expired()
+
+    def rate(self, kind: str) -> float | None:
+        """Measured seconds per prior unit of `kind` (or of a like kind), None if nothing ran yet."""
+        chain = [kind]
+        while chain[-1] in LIKE:
+            chain.append(LIKE[chain[-1]])
+        for k in chain:
+            if self.count[k]:
+                return self.spent[k] / (self.count[k] * PRIOR_UNITS[k])
+        units = sum(self.count[k] * PRIOR_UNITS[k] for k in self.count)
+        return sum(self.spent.values()) / units if units > 0 else None
+
+    def drop(self, kind: str) -> None:
+        """The planned pieces of `kind` that will not run (a stage cut by the budget, or skipped)."""
+        self.remaining.pop(kind, None)
+
+    def done(self, kind: str, score: float, stage: str) -> None:
+        """Close one piece of `kind` (in `stage`, best score so far `score`) and report."""
+        now = self.clock()
+        self.spent[kind] = self.spent.get(kind, 0.0) + max(0.0, now - self.last)
+        self.count[kind] += 1
+        self.last = now
+        if self.remaining[kind] > 0:
+            self.remaining[kind] -= 1
+        self._report(score, stage)
+
+    def predicted(self) -> tuple[float, float]:
+        """(spent, remaining) seconds of the run as now predicted."""
+        spent = sum(self.spent.values())
+        left = 0.0
+        for k, n in self.remaining.items():
+            r = self.rate(k)
+            left += n * PRIOR_UNITS[k] * (r if r is not None else 0.0)
+        return spent, left
+
+    def _report(self, score: float, stage: str) -> None:
+        if self.progress is None or self.finished:
+            return
+        spent, left = self.predicted()
+        it = self.rate("iteration")
+        if it is None or it <= 0:  # nothing timed yet (a fake clock, or no iteration): prior units
+            units = sum(self.count[k] * PRIOR_UNITS[k] for k in self.count)
+            total_f = units + sum(n * PRIOR_UNITS[k] for k, n in self.remaining.items())
+            share = units / total_f if total_f > 0 else 0.0
+        else:
+            total_f = (spent + left) / it
+            share = spent / (spent + left) if spent + left > 0 else 0.0
+        share = max(share, self.deadline.fraction())
+        total = max(1, math.ceil(total_f))
+        done = max(self.reported[0], min(math.floor(share * total), total - 1))
+        total = max(total, done + 1)
+        self.reported = (done, total)
+        self.progress(done, total, float(score), stage=stage)
+
+    def finish(self, score: float, stage: str) -> None:
+        """The run is about to return: report done == total (once)."""
+        if self.progress is not None and not self.finished:
+            total = self.reported[1]
+            self.progress(total, total, float(score), stage=stage)
+        self.finished = True
