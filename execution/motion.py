@@ -117,10 +117,15 @@ class MotionPlanner:
         kinematics: Kinematics | None = None,
         hubs: np.ndarray = DEFAULT_HUBS,
         lifts: tuple[float, ...] = LIFTS,
+        rng: np.random.Generator | None = None,
     ) -> None:
         """`hubs` (H, 8): configurations that routes of straight lines may pass through before
         any search (default READY and LOOP_HUBS; an empty (0, 8) array leaves the straight line);
-        `lifts` [m]: how far the gripper may rise straight up from a route's ends (`route`)."""
+        `lifts` [m]: how far the gripper may rise straight up from a route's ends (`route`);
+        `rng`: where each OMPL search draws its seed (`ompl_search.search`), so that the same
+        generator state gives the same search whatever ran before; None leaves OMPL's own
+        time-based seed (not reproducible)."""
+        self.rng = rng
         self.checker = checker
         self.hubs = np.asarray(hubs, dtype=float).reshape(-1, 8)
         self.lifts = tuple(float(dz) for dz in lifts)
@@ -352,7 +357,8 @@ class MotionPlanner:
         time_limit = deadline - time.perf_counter()
         last_error = None
         while deadline - time.perf_counter() > 0:
-            found = search(cls, self.checker, q_from, q_to, deadline, resolution, False, 0.0, max_range)
+            seed = None if self.rng is None else int(self.rng.integers(1, 2**31))
+            found = search(cls, self.checker, q_from, q_to, deadline, resolution, False, 0.0, max_range, seed=seed)
             if found is None:
                 raise PlanningTimeoutError(f"{cls.__name__} found no motion within {time_limit:.3g} s")
             path = np.concatenate([prefix, found, suffix])

@@ -36,6 +36,25 @@ def planner_class(name: str):
     return getattr(og, name)
 
 
+def seed_ompl(seed: int) -> None:
+    """Reseed OMPL's generator of seeds (`ompl.util.RNG.setSeed`, 1 .. 2**32 - 1): every OMPL
+    random generator made after it (each planner's and sampler's, made when a search is set up)
+    draws its seed from there, so a search set up next repeats exactly for the same seed, whatever
+    searches ran before. OMPL has only this one process-wide generator of seeds; it logs an error
+    when reseeded after its first use (determinism across the reseed is what this wants), which is
+    silenced here."""
+    from ompl import util as ou
+
+    if not 0 < seed < 2**32:
+        raise ValueError(f"an OMPL seed must lie in 1 .. 2**32 - 1, got {seed}")
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LOG_NONE)
+    try:
+        ou.RNG.setSeed(int(seed))
+    finally:
+        ou.setLogLevel(level)
+
+
 def _motion_validator_class():
     from ompl import base as ob
 
@@ -85,17 +104,21 @@ def search(
     simplify: bool,
     simplify_time: float,
     max_range: float | None,
+    seed: int | None = None,
 ) -> np.ndarray | None:
     """One OMPL search q_from -> q_to (8,) within the joint limits by planner class `cls`, until
     `deadline` (a `time.perf_counter()` value): its path (K, 8), simplified for at most
     `simplify_time` [s] when `simplify`, ends exactly q_from and q_to; None when it finds none.
     `resolution`: the state-check spacing as a fraction of the space's extent; `max_range` [rad],
-    if set, the planner's longest extension. Not densely re-validated here."""
+    if set, the planner's longest extension. `seed` (1 .. 2**32 - 1), if given, reseeds OMPL's
+    generator first (`seed_ompl`): the same seed gives the same search. Not densely re-validated here."""
     from ompl import base as ob
     from ompl import geometric as og
     from ompl import util as ou
 
     ou.setLogLevel(ou.LOG_WARN)
+    if seed is not None:
+        seed_ompl(seed)
     fetch = checker.fetch
     n = len(q_from)
     space = ob.RealVectorStateSpace(n)

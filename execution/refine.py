@@ -1,64 +1,64 @@
 """Refinement of each PDDL action into the Fetch's motions: grasps, placements, arm trajectories.
 
-* `pick` / `unstack` / `take-out`: the ranked grasp candidates (`goalscene.grasping`), in rank
-  order, until one refines: the OMPL motion (`execution.motion.MotionPlanner`) to its pre-grasp,
-  the straight approach, close, the straight lift (out of a container: above its walls), with the
-  object attached. A candidate whose placement for the plan's next action has no IK solution is
-  skipped (a grasp must also let the object be put where it goes).
-* `place` / `put-in`: the object resting in the slot (`Refiner.place_pose`); `stack`:
-  resting centred on the perceived target's top face. Then the motion to the pre-place pose above
-  it, the straight lowering, open, the straight retreat along the approach.
+* `pick` / `unstack` / `take-out`: the GPS-ranked grasp candidates (`goalscene.grasping`), in
+  rank order, through `grasping.first_feasible` (reach, the gripper alone, collision-checked IK
+  at the pre-grasp, the straight approach) with one test of the loop's own: the object, held so,
+  must be placeable where the plan's next action puts it (`Refiner.placement_check`). The first
+  feasible candidate then gets the OMPL motion (`execution.motion.MotionPlanner`) to its
+  pre-grasp, the approach, close, and the straight lift (out of a container: above its walls),
+  the object attached; a candidate whose motion fails gives way to the next.
+* `place` / `put-in`: the object resting in the slot; `stack`: resting centred on the perceived
+  target's top face (`execution.placement.place_pose`). Then the motion to the pre-place pose
+  above it, the straight lowering, open, the straight retreat along the approach.
 
 Every trajectory is planned against the current belief (a `Scene` in the world frame: static parts
 from the goal scene, movables where perception put them), containers as their floor and walls, and
 re-validated densely (`MotionPlanner.validate`) by `Refiner.validate` right before it is sent.
 Each `Segment` records the collision world it was planned in (the object held, the contacts
-allowed), so the re-check uses the same one.
+allowed), so the re-check uses the same one. OMPL's searches are seeded from the refiner's `rng`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from goalscene.domain.errors import GoalsceneError, MotionError
-from goalscene.domain.scenefile import GoalScene, bottom_offset
-from goalscene.domain.shapes import geometry_mesh
-from goalscene.domain.types import Action, Geometry, Grasp, JointTrajectory, ObjectRole, Pose, Scene, ShapeKind
+from goalscene.domain.errors import GoalsceneError, GraspError, MotionError
+from goalscene.domain.scenefile import GoalScene
+from goalscene.domain.types import Action, Grasp, JointTrajectory, Pose, Scene
 from goalscene.execution.collision import CollisionChecker
 from goalscene.execution.containers import container_parts
 from goalscene.execution.fetch import READY
 from goalscene.execution.motion import MotionPlanner
+from goalscene.execution.placement import (
+    LIFT,
+    Held,
+    fcl_objects,
+    gripper_free,
+    lift_height,
+    place_pose,
+    release_poses,
+    support_of,
+    translate,
+    with_pose,
+)
+from goalscene.execution.timing import time_parameterize
+from goalscene.grasping.feasibility import FeasibilityParams, first_feasible, within_reach
+from goalscene.grasping.ranking import GraspRanking
 
+__all__ = ["PICKS", "PLACES", "GraspSource", "Held", "Refinement", "Refiner", "Segment"]
 PICKS = ("pick", "unstack", "take-out")
 PLACES = ("place", "stack", "put-in")
 STANDOFF = 0.10  # [m] pre-grasp distance back along the approach
-LIFT = 0.10  # [m] lift after a grasp, retreat after a release
-CLEARANCE = 0.03  # [m] how far a held object clears a container's walls when lifted out or lowered in
-DROP = 0.004  # [m] a placed object is released this far above its resting pose
-# [m] an object whose top is this near another's bottom may carry it (perceived stacks interpenetrate)
-SUPPORT_GAP = 0.04
 FINGER_LINKS = ("r_gripper_finger_link", "l_gripper_finger_link")  # the links that may touch what they grasp
 
-# ranked grasp candidates, best first: (object name, belief Scene in the world frame, whether it is the
-# last object the plan picks) -> grasps
-GraspSource = Callable[[str, Scene, bool], Sequence[Grasp]]
-
-
-@dataclass(frozen=True, eq=False)
-class Held:
-    """An object in the gripper: its name, shape and `T_gripper_object`; `R_world_picked` (3, 3),
-    its orientation where it was picked (the face it rested on), if known."""
-
-    name: str
-    geometry: Geometry
-    T_gripper_object: Pose
-    R_world_picked: np.ndarray | None = None
+# the GPS ranking of an object's grasp candidates, best first: (object name, belief Scene in the
+# world frame, whether it is the last object the plan picks) -> GraspRanking (robot base frame)
+GraspSource = Callable[[str, Scene, bool], GraspRanking]
 
 
 @dataclass(frozen=True, eq=False)
@@ -93,37 +93,10 @@ class Refinement:
     planning_time: float  # [s]
 
 
-def _translate(T: Pose, offset) -> Pose:
-    return Pose.from_rt(T.rotation, T.translation + np.asarray(offset, dtype=float))
-
-
-def _rot_z(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def top_offset(geometry: Geometry) -> float:
-    """How far [m] the highest point of `geometry` lies above its model origin, along model z."""
-    if geometry.kind in (ShapeKind.BOX, ShapeKind.CYLINDER, ShapeKind.SPHERE):
-        return bottom_offset(geometry)
-    return float(geometry_mesh(geometry).bounds[1, 2])
-
-
-def yaw_variants(geometry: Geometry) -> tuple[float, ...]:
-    """Yaws [rad] about the slot's z under which an object still fills its slot the same way."""
-    if geometry.kind in (ShapeKind.CYLINDER, ShapeKind.SPHERE):
-        return (0.0, math.pi / 2, -math.pi / 2, math.pi)
-    if geometry.kind is ShapeKind.BOX:
-        sx, sy, sz = geometry.size
-        if abs(sx - sy) < 1e-6 and abs(sy - sz) < 1e-6:  # a cube: any face down, any quarter turn
-            return (0.0, math.pi / 2, -math.pi / 2, math.pi)
-        return (0.0, math.pi)
-    return (0.0,)
-
-
 class Refiner:
-    """Refines actions of one goal scene. `grasps` ranks grasp candidates; `rng` seeds IK restarts;
-    `time_limit` [s] bounds each OMPL query; `T_world_base` is the robot's base in the world."""
+    """Refines actions of one goal scene. `grasps` ranks grasp candidates; `rng` seeds IK restarts
+    and OMPL's searches; `time_limit` [s] bounds each OMPL query; `T_world_base` is the robot's
+    base in the world; at most `max_candidates` feasible grasps are tried for their motions."""
 
     def __init__(
         self,
@@ -141,12 +114,14 @@ class Refiner:
         self.T_world_base = T_world_base if T_world_base is not None else Pose.identity()
         self.T_base_world = self.T_world_base.inverse()
         self.max_candidates = max_candidates
+        self.feasibility = FeasibilityParams(standoff=STANDOFF)
 
     # --- the collision world ---------------------------------------------------------------------
 
     def planner(self, belief: Scene, held: Held | None = None, touching: Sequence[str] = ()) -> MotionPlanner:
         """A motion planner over `belief` (containers as floor and walls) with `held` attached and the
-        fingers (and `held`) allowed to touch the objects `touching` (and their parts); the palm never."""
+        fingers (and `held`) allowed to touch the objects `touching` (and their parts); the palm never.
+        Its OMPL searches draw their seeds from the refiner's `rng`."""
         objects = [p for o in belief.objects if held is None or o.name != held.name for p in container_parts(o)]
         checker = CollisionChecker(scene=Scene(tuple(objects)), T_world_base=self.T_world_base)
         if held is not None:
@@ -158,7 +133,7 @@ class Refiner:
                         checker.allow(link, part)
                     if held is not None:
                         checker.allow(held.name, part)
-        return MotionPlanner(checker)
+        return MotionPlanner(checker, rng=self.rng)
 
     def validate(self, segment: Segment, belief: Scene) -> None:
         """Re-check `segment`'s trajectory densely against `belief` in its own collision world
@@ -195,17 +170,6 @@ class Refiner:
             raise MotionError(f"{action}: no refinement for action '{action.name}'")
         return dataclasses.replace(ref, planning_time=time.perf_counter() - t0)
 
-    def _lift_height(self, name: str, belief: Scene, T_world_object: Pose) -> float:
-        """How far [m] to lift an object at `T_world_object` straight up: LIFT, or out of its container."""
-        lift = LIFT
-        geometry = belief.get(name).geometry
-        bottom = T_world_object.translation[2] - bottom_offset(geometry)
-        for o in belief.objects:
-            if o.role is ObjectRole.CONTAINER and _inside_footprint(o, T_world_object.translation):
-                top = o.T_world_object.translation[2] + top_offset(o.geometry)
-                lift = max(lift, top - bottom + CLEARANCE)
-        return lift
-
     def _pick(
         self,
         action: Action,
@@ -215,97 +179,110 @@ class Refiner:
         skip: frozenset[int],
         last: bool,
     ) -> Refinement:
+        """The first candidate `grasping.first_feasible` finds (with `placement_check`) whose
+        motions refine; one whose motion fails is skipped in the next call, as are the ranks it
+        rejected (they would fail again)."""
         name = action.args[1]
         obj = belief.get(name)
-        candidates = list(self.grasps(name, belief, last))
-        if not candidates:
+        ranking = self.grasps(name, belief, last)
+        if len(ranking) == 0:
             raise MotionError(f"{action}: no grasp candidate for {name}")
-        rejected: list[str] = []
-        lift = self._lift_height(name, belief, obj.T_world_object)
-        quick = self._quick_check(candidates, obj, belief, next_action)
-        tried = 0
-        for rank, grasp in enumerate(candidates):
-            if rank in skip:
-                rejected.append(f"rank {rank}: failed before")
-                continue
-            why = quick(rank)
-            if why:
-                rejected.append(f"rank {rank}: {why}")
-                continue
-            if tried >= self.max_candidates:
-                break
-            tried += 1
+        free = self.planner(belief)
+        check = self.placement_check(ranking, belief, next_action)
+        done, rejected = set(skip), [f"rank {k}: failed before" for k in sorted(skip)]
+        for _ in range(self.max_candidates):
             try:
-                segments, held = self._pick_with(grasp, obj, belief, q, lift, next_action)
+                chosen = first_feasible(
+                    ranking, free.checker, self.rng, params=self.feasibility, q_seed=q, skip=done, check=check
+                )
+            except GraspError as exc:
+                reasons = "; ".join(r for r in rejected if "failed before" not in r)[:400]
+                raise MotionError(
+                    f"{action}: none of {len(ranking)} grasps of {name} refines ({exc}; {reasons})"
+                ) from exc
+            rejected += [f"rank {r.rank}: {r.reason}" for r in chosen.rejected]
+            done |= {r.rank for r in chosen.rejected} | {chosen.rank}
+            try:
+                segments, held = self._pick_with(chosen.grasp, chosen.q_pregrasp, chosen.approach_path, obj, belief, q)
             except GoalsceneError as exc:
-                rejected.append(f"rank {rank}: {exc}")
+                rejected.append(f"rank {chosen.rank}: {exc}")
                 continue
-            return Refinement(action, segments, grasp, rank, tuple(rejected), held, None, 0.0)
+            return Refinement(action, segments, chosen.grasp, chosen.rank, tuple(rejected), held, None, 0.0)
         reasons = "; ".join(r for r in rejected if "failed before" not in r)[:400]
-        raise MotionError(f"{action}: none of {len(candidates)} grasps of {name} refines ({reasons})")
+        raise MotionError(f"{action}: none of {len(ranking)} grasps of {name} refines ({reasons})")
 
-    def _quick_check(self, candidates: Sequence[Grasp], obj, belief: Scene, next_action: Action | None):
-        """A function of a candidate's rank: why it cannot work ('' if it may) — the workspace
-        bound (all candidates at once), then IK (collisions ignored, two starts) at the grasp and,
-        for the next placement, at the released pose. Candidates are checked as they come up, so a
-        good one early saves the IK of the rest."""
-        from goalscene.grasping.feasibility import within_reach
-
+    def placement_check(
+        self, ranking: GraspRanking, belief: Scene, next_action: Action | None
+    ) -> Callable[[int], str] | None:
+        """`first_feasible`'s `check` for a pick followed by `next_action`: why the object, held by
+        candidate k, cannot be put where `next_action` puts it ('' if it can) — the open gripper at
+        a release pose (FCL, no IK), IK (collisions ignored) there and at the pre-place pose above
+        it, then a collision-checked IK with the object attached. None when no placement follows."""
+        if next_action is None or next_action.name not in PLACES:
+            return None
+        obj = belief.get(ranking.object)
         kin = self.planner(Scene(())).kinematics
-        T_bw = self.T_base_world.matrix
-        grasp_T = np.stack([T_bw @ obj.T_world_object.matrix @ g.T_object_gripper.matrix for g in candidates])
-        ok = within_reach(kin.fetch, grasp_T)
-        rests: list[Pose] = []
-        if next_action is not None and next_action.name in PLACES:
-            rest = self.place_pose(
-                next_action, belief, Held(obj.name, obj.geometry, Pose.identity(), obj.T_world_object.rotation)
-            )
-            rests = [
-                Pose.from_rt(_rot_z(y) @ rest.rotation, rest.translation + [0.0, 0.0, DROP])
-                for y in yaw_variants(obj.geometry)
-            ]
-        others = _fcl_objects(Scene(tuple(o for o in belief.objects if o.name != obj.name)))
+        rests = release_poses(
+            place_pose(
+                self.goal_scene,
+                next_action,
+                belief,
+                Held(obj.name, obj.geometry, Pose.identity(), obj.T_world_object.rotation),
+            ),
+            obj.geometry,
+        )
+        others = fcl_objects(Scene(tuple(o for o in belief.objects if o.name != obj.name)))
+        lower = [
+            max(LIFT, lift_height(obj.name, with_pose(belief, Held(obj.name, obj.geometry, Pose.identity()), r), r))
+            for r in rests
+        ]
 
         def why(k: int) -> str:
-            if not ok[k]:
-                return "out of the arm's reach"
-            if not self._ik_exists(kin, Pose(grasp_T[k])):
-                return "no IK solution at the grasp"
-            G = candidates[k].T_object_gripper
-            if rests:
-                free = [r for r in rests if _gripper_free(r @ G, others)]
-                if not free:
-                    return f"the open gripper collides where {next_action} puts it"
-                if not any(self._ik_exists(kin, Pose(T_bw) @ r @ G) for r in free):
-                    return f"no IK solution where {next_action} puts it"
+            G = Pose(ranking.T_object_gripper[k])
+            free = [i for i, r in enumerate(rests) if gripper_free(r @ G, others, STANDOFF)]
+            if not free:
+                return f"the open gripper collides where {next_action} puts it"
+            ends = [(self.T_base_world @ rests[i] @ G, lower[i]) for i in free]
+            if not any(
+                self._ik_exists(kin, T) and self._ik_exists(kin, _raised(T, dz, self.T_world_base)) for T, dz in ends
+            ):
+                return f"no IK solution where {next_action} puts it"
+            held = Held(obj.name, obj.geometry, G.inverse(), obj.T_world_object.rotation)
+            try:
+                self._placement(next_action, belief, held, ik_only=True)
+            except MotionError as exc:
+                return str(exc)
             return ""
 
         return why
 
     def _ik_exists(self, kin, T_base_gripper: Pose) -> bool:
+        """Whether `T_base_gripper` has an IK solution (collisions ignored; a cheap reach test)."""
+        if not within_reach(kin.fetch, T_base_gripper.matrix[None])[0]:
+            return False
         try:
             kin.solve_ik(T_base_gripper, self.rng, q_seed=READY[0], restarts=1)
             return True
         except MotionError:
             return False
 
-    def _pick_with(self, grasp: Grasp, obj, belief: Scene, q: np.ndarray, lift: float, next_action: Action | None):
-        """The segments of picking `obj` with `grasp` from `q` (MotionError when one fails)."""
+    def _pick_with(
+        self, grasp: Grasp, q_pre: np.ndarray, approach: np.ndarray, obj, belief: Scene, q: np.ndarray
+    ) -> tuple[tuple[Segment, ...], Held]:
+        """The segments of picking `obj` with `grasp` from `q`: the motion to the feasible pre-grasp
+        `q_pre` (8,), the straight `approach` (N, 8) to the grasp (re-checked with the gripper fully
+        open: nothing, the target included, may touch it on the way in), close, lift (MotionError
+        when one fails)."""
         T_wg = obj.T_world_object @ grasp.T_object_gripper
-        approach = T_wg.rotation[:, 0]  # the gripper's x axis points from the palm to the fingertips
-        T_pre = _translate(T_wg, -STANDOFF * approach)
         held = Held(obj.name, obj.geometry, grasp.T_object_gripper.inverse(), obj.T_world_object.rotation)
-        if next_action is not None and next_action.name in PLACES:
-            self._placement(next_action, belief, held, ik_only=True)
         free = self.planner(belief)
-        q_pre = free.kinematics.solve_ik(self.T_base_world @ T_pre, self.rng, q_seed=q, accept=free.checker.is_valid)
         transit = free.plan(q, q_pre, time_limit=self.time_limit)
-        # the gripper approaches fully open: nothing, the target included, may touch it on the way in
-        approach_path = free.cartesian_path(q_pre, self.T_base_world @ T_wg)
-        q_grasp = approach_path.positions[-1]
-        support = _support_of(obj.name, belief)
+        free.validate(approach)
+        approach_path = self._timed(approach)
+        support = support_of(obj.name, belief)
         carry = self.planner(belief, held, touching=(obj.name, *support))
-        lift_path = carry.cartesian_path(q_grasp, self.T_base_world @ _translate(T_wg, [0.0, 0.0, lift]))
+        lift = lift_height(obj.name, belief, obj.T_world_object)
+        lift_path = carry.cartesian_path(approach[-1], self.T_base_world @ translate(T_wg, [0.0, 0.0, lift]))
         segments = (
             Segment("transit", transit),
             Segment("approach", approach_path),
@@ -314,15 +291,16 @@ class Refiner:
         )
         return segments, held
 
-    def _placement(self, action: Action, belief: Scene, held: Held, ik_only: bool = False):
+    def _placement(
+        self, action: Action, belief: Scene, held: Held, ik_only: bool = False
+    ) -> list[tuple[Pose, Pose, np.ndarray]]:
         """Candidate object poses T_world_object for placing `held` by `action`, each with the
         gripper pose and its collision-free IK solution: a list of (T_world_object, T_world_gripper,
         q_place). With `ik_only`, stop at the first (a feasibility check for a grasp)."""
-        rest = self.place_pose(action, belief, held)
+        rest = place_pose(self.goal_scene, action, belief, held)
         planner = self.planner(belief, held, touching=())
         found = []
-        for yaw in yaw_variants(held.geometry):
-            T_obj = Pose.from_rt(_rot_z(yaw) @ rest.rotation, rest.translation + [0.0, 0.0, DROP])
+        for T_obj in release_poses(rest, held.geometry):
             T_wg = T_obj @ held.T_gripper_object.inverse()
             try:
                 q = planner.kinematics.solve_ik(
@@ -340,31 +318,6 @@ class Refiner:
             )
         return found
 
-    def place_pose(self, action: Action, belief: Scene, held: Held) -> Pose:
-        """Where `action` puts `held` at rest (world frame): in the slot for place / put-in, centred on
-        the perceived target's top face for stack. A box, cylinder or sphere keeps the face it rested
-        on where it was picked and only turns about the vertical to the slot's yaw (its shape cannot tell the
-        estimator which face is which, so the belief may have it on any; the grasp, in its model
-        frame, then stays the same motion of the gripper); a mesh takes the slot's orientation."""
-        if action.name in ("place", "put-in"):
-            slot = self.goal_scene.poses[action.args[3]]
-            base, R_slot = slot.translation, slot.rotation
-        else:
-            T_t = belief.get(action.args[2]).T_world_object
-            base = np.array(
-                [*T_t.translation[:2], T_t.translation[2] + top_offset(belief.get(action.args[2]).geometry)]
-            )
-            R_slot = _rot_z(math.atan2(T_t.rotation[1, 0], T_t.rotation[0, 0]))
-        primitive = held.geometry.kind in (ShapeKind.BOX, ShapeKind.CYLINDER, ShapeKind.SPHERE)
-        if not primitive or held.R_world_picked is None:
-            return Pose.from_rt(R_slot, base + [0.0, 0.0, bottom_offset(held.geometry)])
-        R_cur = held.R_world_picked
-        axis = R_cur[:, 0] if abs(R_cur[2, 0]) < 0.9 else R_cur[:, 1]
-        turn = math.atan2(R_slot[1, 0], R_slot[0, 0]) - math.atan2(axis[1], axis[0])
-        R = _rot_z(turn) @ R_cur
-        lowest = float(np.min(geometry_mesh(held.geometry).vertices @ R[2]))
-        return Pose.from_rt(R, base + [0.0, 0.0, -lowest])
-
     def _place(self, action: Action, belief: Scene, q: np.ndarray, held: Held) -> Refinement:
         rejected: list[str] = []
         target = action.args[2]
@@ -378,8 +331,8 @@ class Refiner:
         raise MotionError(f"{action}: no motion places {held.name} ({'; '.join(rejected[:3])})")
 
     def _place_with(self, T_obj, T_wg, q_place, target, belief, q, held) -> tuple[Segment, ...]:
-        lower = max(LIFT, self._lift_height(held.name, _with_pose(belief, held, T_obj), T_obj))
-        T_pre = _translate(T_wg, [0.0, 0.0, lower])
+        lower = max(LIFT, lift_height(held.name, with_pose(belief, held, T_obj), T_obj))
+        T_pre = translate(T_wg, [0.0, 0.0, lower])
         carry = self.planner(belief, held)
         lowering = self.planner(belief, held, touching=(target,))
         try:
@@ -390,7 +343,7 @@ class Refiner:
         except MotionError:
             try:  # the straight line up from the placement's own IK branch, followed downwards
                 up = lowering.cartesian_path(q_place, self.T_base_world @ T_pre)
-                lower_path = self._reversed(up)
+                lower_path = self._timed(up.positions[::-1])
                 q_pre = up.positions[-1]
             except MotionError:  # last: a collision-checked joint-space move down (not a straight line)
                 q_pre = carry.kinematics.solve_ik(
@@ -398,7 +351,7 @@ class Refiner:
                 )
                 lower_path = lowering.plan(q_pre, q_place, time_limit=self.time_limit)
         transfer = carry.plan(q, q_pre, time_limit=self.time_limit)
-        released = _with_pose(belief, held, T_obj)
+        released = with_pose(belief, held, T_obj)
         retreat = self._retreat(released, held.name, lower_path.positions[-1], T_wg)
         return (
             Segment("transfer", transfer, held=held),
@@ -407,11 +360,9 @@ class Refiner:
             Segment("retreat", retreat, touching=(held.name,), world=released),
         )
 
-    def _reversed(self, trajectory: JointTrajectory) -> JointTrajectory:
-        from goalscene.execution.timing import time_parameterize
-
+    def _timed(self, path: np.ndarray) -> JointTrajectory:
         fetch = self.planner(Scene(())).fetch
-        return time_parameterize(trajectory.positions[::-1], fetch.joint_names, fetch.velocity, fetch.acceleration)
+        return time_parameterize(np.asarray(path), fetch.joint_names, fetch.velocity, fetch.acceleration)
 
     def _retreat(self, world: Scene, released: str, q: np.ndarray, T_wg: Pose) -> JointTrajectory:
         """The straight retreat from a released object: back along the approach, else straight up,
@@ -422,12 +373,12 @@ class Refiner:
         last: MotionError | None = None
         for direction in (back, up, (back + up) / np.linalg.norm(back + up)):
             try:
-                return away.cartesian_path(q, self.T_base_world @ _translate(T_wg, LIFT * direction))
+                return away.cartesian_path(q, self.T_base_world @ translate(T_wg, LIFT * direction))
             except MotionError as exc:
                 last = exc
         try:  # last: a collision-checked joint-space move to an IK solution above (not a straight line)
             q_up = away.kinematics.solve_ik(
-                self.T_base_world @ _translate(T_wg, LIFT * up), self.rng, q_seed=q, accept=away.checker.is_valid
+                self.T_base_world @ translate(T_wg, LIFT * up), self.rng, q_seed=q, accept=away.checker.is_valid
             )
             return away.plan(q, q_up, time_limit=self.time_limit)
         except MotionError:
@@ -435,66 +386,7 @@ class Refiner:
             raise last from None
 
 
-def _fcl_objects(scene: Scene) -> list:
-    """fcl collision objects of `scene` (containers as floor and walls), world frame."""
-    import fcl
-
-    from goalscene.execution.collision import fcl_geometry
-
-    out = []
-    for o in scene.objects:
-        for part in container_parts(o):
-            T = part.T_world_object.matrix
-            out.append(fcl.CollisionObject(fcl_geometry(part.geometry)[0], fcl.Transform(T[:3, :3], T[:3, 3])))
-    return out
-
-
-def _gripper_free(T_world_gripper: Pose, obstacles: list) -> bool:
-    """Whether the fully open gripper (palm and pads, `grasping.gripper`) at `T_world_gripper`, swept
-    back along its approach by STANDOFF, is clear of `obstacles` (fcl objects): the cheap test
-    before any IK of a placement."""
-    import fcl
-
-    from goalscene.grasping.gripper import swept_boxes
-
-    request, result = fcl.CollisionRequest(), fcl.CollisionResult()
-    for b in swept_boxes(0.1, STANDOFF):
-        T = T_world_gripper.matrix @ b.T_gripper_box
-        box = fcl.CollisionObject(fcl.Box(*(2 * b.half)), fcl.Transform(T[:3, :3], T[:3, 3]))
-        for o in obstacles:
-            if fcl.collide(box, o, request, result):
-                return False
-    return True
-
-
-def _with_pose(belief: Scene, held: Held, T_world_object: Pose) -> Scene:
-    """`belief` with `held` as a scene object at `T_world_object` (replacing any entry of it)."""
-    from goalscene.domain.types import SceneObject
-
-    others = tuple(o for o in belief.objects if o.name != held.name)
-    return Scene((*others, SceneObject(held.name, ObjectRole.MOVABLE, held.geometry, T_world_object)))
-
-
-def _support_of(name: str, belief: Scene) -> tuple[str, ...]:
-    """The objects directly under `name`'s footprint centre (what it may touch while lifted off)."""
-    obj = belief.get(name)
-    p = obj.T_world_object.translation
-    bottom = p[2] - bottom_offset(obj.geometry)
-    out = []
-    for o in belief.objects:
-        if o.name == name:
-            continue
-        top = o.T_world_object.translation[2] + top_offset(o.geometry)
-        if (_inside_footprint(o, p) and abs(top - bottom) < SUPPORT_GAP) or (
-            o.role is ObjectRole.CONTAINER and _inside_footprint(o, p)
-        ):
-            out.append(o.name)
-    return tuple(out)
-
-
-def _inside_footprint(obj, point_world: np.ndarray) -> bool:
-    """Whether `point_world`'s (x, y) lies within `obj`'s footprint: its world-axis bounding box in
-    x and y (whichever face it rests on)."""
-    v = obj.T_world_object.apply(geometry_mesh(obj.geometry).vertices)
-    p = np.asarray(point_world)
-    return bool(np.all(p[:2] >= v[:, :2].min(axis=0)) and np.all(p[:2] <= v[:, :2].max(axis=0)))
+def _raised(T_base_gripper: Pose, dz: float, T_world_base: Pose) -> Pose:
+    """`T_base_gripper` moved `dz` [m] up the world's vertical."""
+    up = T_world_base.inverse().rotation @ np.array([0.0, 0.0, dz])
+    return Pose.from_rt(T_base_gripper.rotation, T_base_gripper.translation + up)

@@ -10,7 +10,7 @@ import numpy as np
 
 from goalscene.domain.errors import UnknownChoiceError, UsageError, choices_message
 from goalscene.domain.scenefile import GoalScene, load_goal_scene
-from goalscene.domain.types import Grasp, ObjectRole, Plan, Pose, Scene
+from goalscene.domain.types import ObjectRole, Plan, Pose, Scene
 from goalscene.execution.loop import Grounded, Loop, LoopSettings, RunResult
 from goalscene.execution.refine import GraspSource, Refiner
 from goalscene.execution.sim.fetch import SimFetch
@@ -21,11 +21,10 @@ BACKENDS = ("sim",)
 
 def gps_grasps(T_world_base: Pose | None = None) -> GraspSource:
     """Grasp candidates ranked by the seed's grasp pose score (`grasping.ranking.rank_grasps`)."""
-    from goalscene.grasping.ranking import rank_grasps
+    from goalscene.grasping.ranking import GraspRanking, rank_grasps
 
-    def source(name: str, belief: Scene, last: bool) -> list[Grasp]:
-        ranking = rank_grasps(belief, name, T_world_base=T_world_base, last=last)
-        return [ranking.grasp(k) for k in range(len(ranking))]
+    def source(name: str, belief: Scene, last: bool) -> GraspRanking:
+        return rank_grasps(belief, name, T_world_base=T_world_base, last=last)
 
     return source
 

@@ -17,14 +17,20 @@ Candidates are tried in rank order. Each goes through, cheapest first:
    collision-checked with only the fingers allowed to touch the target; its last state is the
    grasp configuration.
 
-A candidate that fails says why (`Rejection`): out of reach, no IK, or which robot part hits which
-object. When none passes, GraspError names the object and the most common reason.
+A caller may skip ranks (`skip`: candidates that failed later, on the robot) and add its own test
+(`check`, after the gripper-alone test and before any IK of the robot: the plan-and-execute loop
+asks there whether the object, held so, can be put where its next action puts it).
+
+A candidate that fails says why (`Rejection`): out of reach, no IK, which robot part hits which
+object, or the caller's reason. When none passes, GraspError names the object and the most common
+reason.
 """
 
 from __future__ import annotations
 
 import functools
 from collections import Counter
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,8 +58,9 @@ class FeasibilityParams:
 
 @dataclass(frozen=True)
 class Rejection:
-    """Why candidate `rank` (0-based) was not taken: `kind` is 'reach', 'ik' or 'collision';
-    `obstacle` the object a collision was with ('' otherwise); `reason` one line for people."""
+    """Why candidate `rank` (0-based) was not taken: `kind` is 'reach', 'ik', 'collision' or
+    'check' (the caller's `check`); `obstacle` the object a collision was with ('' otherwise);
+    `reason` one line for people."""
 
     rank: int
     kind: str
@@ -62,6 +69,8 @@ class Rejection:
 
     @property
     def summary(self) -> str:
+        if self.kind == "check":
+            return self.reason
         return {"reach": "out of the arm's reach", "ik": "no IK solution"}.get(
             self.kind, f"collides with {self.obstacle}"
         )
@@ -164,11 +173,15 @@ def first_feasible(
     params: FeasibilityParams | None = None,
     gripper: GripperSpec | None = None,
     q_seed: np.ndarray | None = None,
+    skip: Collection[int] = (),
+    check: Callable[[int], str] | None = None,
 ) -> FeasibleGrasp:
     """The first candidate of `ranking` (in rank order) that passes the checks of the module
     docstring in `checker`'s world, which must hold the target as an obstacle (it is allowed to
     touch the fingers only during the approach). `q_seed` (8,): where IK starts first (default the
-    raised-arm hub READY[0]). Raises GraspError naming the object and the most common reason."""
+    raised-arm hub READY[0]). The ranks in `skip` are not tried (nor listed as rejected);
+    `check(rank)`, if given, returns why a candidate that passed the gripper-alone test cannot
+    serve ('' if it can). Raises GraspError naming the object and the most common reason."""
     params = params or FeasibilityParams()
     gripper = gripper or GripperSpec()
     target = ranking.object
@@ -183,6 +196,8 @@ def first_feasible(
     )
     try:
         for k in range(min(len(ranking), params.max_candidates)):
+            if k in skip:
+                continue
             if not reach_ok[k]:
                 rejected.append(Rejection(k, "reach", "the wrist cannot get there (workspace bound)"))
                 continue
@@ -190,6 +205,10 @@ def first_feasible(
             blocked = _gripper_blocked(checker, ranking, k, opening, params.standoff)
             if blocked:
                 rejected.append(Rejection(k, "collision", f"the gripper's approach hits {blocked}", blocked))
+                continue
+            why = check(k) if check is not None else ""
+            if why:
+                rejected.append(Rejection(k, "check", why))
                 continue
             checker.set_rest(
                 checker.fetch.configuration(checker.q_rest[checker.fetch.arm_idx], _head(checker), opening)

@@ -1,0 +1,174 @@
+"""Where a refined action puts an object, and the geometry of the belief the refiner asks about.
+
+`place_pose`: the object's resting pose for `place` / `put-in` (the slot's) or `stack` (centred on
+the perceived target's top face); `release_poses`: its variants under the shape's symmetry, raised
+by `DROP` (where the gripper lets go); `lift_height`: how far to lift out of (or lower into) a
+container; `support_of`: what an object rests on (it may be touched while lifted off);
+`gripper_free`: the open gripper swept along its approach against the other objects (FCL, no IK),
+the cheap test of a placement before any IK. Every pose is in the world frame, lengths in [m].
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from goalscene.domain.scenefile import GoalScene, bottom_offset
+from goalscene.domain.shapes import geometry_mesh
+from goalscene.domain.types import Action, Geometry, ObjectRole, Pose, Scene, SceneObject, ShapeKind
+from goalscene.execution.containers import container_parts
+
+LIFT = 0.10  # [m] lift after a grasp, retreat after a release
+CLEARANCE = 0.03  # [m] how far a held object clears a container's walls when lifted out or lowered in
+DROP = 0.004  # [m] a placed object is released this far above its resting pose
+# [m] an object whose top is this near another's bottom may carry it (perceived stacks interpenetrate)
+SUPPORT_GAP = 0.04
+
+
+@dataclass(frozen=True, eq=False)
+class Held:
+    """An object in the gripper: its name, shape and `T_gripper_object`; `R_world_picked` (3, 3),
+    its orientation where it was picked (the face it rested on), if known."""
+
+    name: str
+    geometry: Geometry
+    T_gripper_object: Pose
+    R_world_picked: np.ndarray | None = None
+
+
+def rot_z(a: float) -> np.ndarray:
+    """The rotation (3, 3) by `a` [rad] about z."""
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def top_offset(geometry: Geometry) -> float:
+    """How far [m] the highest point of `geometry` lies above its model origin, along model z."""
+    if geometry.kind in (ShapeKind.BOX, ShapeKind.CYLINDER, ShapeKind.SPHERE):
+        return bottom_offset(geometry)
+    return float(geometry_mesh(geometry).bounds[1, 2])
+
+
+def yaw_variants(geometry: Geometry) -> tuple[float, ...]:
+    """Yaws [rad] about the slot's z under which an object still fills its slot the same way."""
+    if geometry.kind in (ShapeKind.CYLINDER, ShapeKind.SPHERE):
+        return (0.0, math.pi / 2, -math.pi / 2, math.pi)
+    if geometry.kind is ShapeKind.BOX:
+        sx, sy, sz = geometry.size
+        if abs(sx - sy) < 1e-6 and abs(sy - sz) < 1e-6:  # a cube: any face down, any quarter turn
+            return (0.0, math.pi / 2, -math.pi / 2, math.pi)
+        return (0.0, math.pi)
+    return (0.0,)
+
+
+def place_pose(goal_scene: GoalScene, action: Action, belief: Scene, held: Held) -> Pose:
+    """Where `action` puts `held` at rest (world frame): in the slot for place / put-in, centred on
+    the perceived target's top face for stack. A box, cylinder or sphere keeps the face it rested
+    on where it was picked and only turns about the vertical to the slot's yaw (its shape cannot tell the
+    estimator which face is which, so the belief may have it on any; the grasp, in its model
+    frame, then stays the same motion of the gripper); a mesh takes the slot's orientation."""
+    if action.name in ("place", "put-in"):
+        slot = goal_scene.poses[action.args[3]]
+        base, R_slot = slot.translation, slot.rotation
+    else:
+        target = belief.get(action.args[2])
+        T_t = target.T_world_object
+        base = np.array([*T_t.translation[:2], T_t.translation[2] + top_offset(target.geometry)])
+        R_slot = rot_z(math.atan2(T_t.rotation[1, 0], T_t.rotation[0, 0]))
+    primitive = held.geometry.kind in (ShapeKind.BOX, ShapeKind.CYLINDER, ShapeKind.SPHERE)
+    if not primitive or held.R_world_picked is None:
+        return Pose.from_rt(R_slot, base + [0.0, 0.0, bottom_offset(held.geometry)])
+    R_cur = held.R_world_picked
+    axis = R_cur[:, 0] if abs(R_cur[2, 0]) < 0.9 else R_cur[:, 1]
+    turn = math.atan2(R_slot[1, 0], R_slot[0, 0]) - math.atan2(axis[1], axis[0])
+    R = rot_z(turn) @ R_cur
+    lowest = float(np.min(geometry_mesh(held.geometry).vertices @ R[2]))
+    return Pose.from_rt(R, base + [0.0, 0.0, -lowest])
+
+
+def release_poses(rest: Pose, geometry: Geometry) -> list[Pose]:
+    """The object poses T_world_object where the gripper lets go of an object that comes to `rest`:
+    each of its `yaw_variants` about the vertical, `DROP` above."""
+    return [
+        Pose.from_rt(rot_z(yaw) @ rest.rotation, rest.translation + [0.0, 0.0, DROP]) for yaw in yaw_variants(geometry)
+    ]
+
+
+def translate(T: Pose, offset) -> Pose:
+    """`T` moved by `offset` (3,) [m] in the world frame."""
+    return Pose.from_rt(T.rotation, T.translation + np.asarray(offset, dtype=float))
+
+
+def inside_footprint(obj: SceneObject, point_world: np.ndarray) -> bool:
+    """Whether `point_world`'s (x, y) lies within `obj`'s footprint: its world-axis bounding box in
+    x and y (whichever face it rests on)."""
+    v = obj.T_world_object.apply(geometry_mesh(obj.geometry).vertices)
+    p = np.asarray(point_world)
+    return bool(np.all(p[:2] >= v[:, :2].min(axis=0)) and np.all(p[:2] <= v[:, :2].max(axis=0)))
+
+
+def lift_height(name: str, belief: Scene, T_world_object: Pose) -> float:
+    """How far [m] to lift the object `name` at `T_world_object` straight up: LIFT, or out of its container."""
+    lift = LIFT
+    bottom = T_world_object.translation[2] - bottom_offset(belief.get(name).geometry)
+    for o in belief.objects:
+        if o.role is ObjectRole.CONTAINER and inside_footprint(o, T_world_object.translation):
+            top = o.T_world_object.translation[2] + top_offset(o.geometry)
+            lift = max(lift, top - bottom + CLEARANCE)
+    return lift
+
+
+def support_of(name: str, belief: Scene) -> tuple[str, ...]:
+    """The objects directly under `name`'s footprint centre (what it may touch while lifted off)."""
+    obj = belief.get(name)
+    p = obj.T_world_object.translation
+    bottom = p[2] - bottom_offset(obj.geometry)
+    out = []
+    for o in belief.objects:
+        if o.name == name:
+            continue
+        top = o.T_world_object.translation[2] + top_offset(o.geometry)
+        if (inside_footprint(o, p) and abs(top - bottom) < SUPPORT_GAP) or (
+            o.role is ObjectRole.CONTAINER and inside_footprint(o, p)
+        ):
+            out.append(o.name)
+    return tuple(out)
+
+
+def with_pose(belief: Scene, held: Held, T_world_object: Pose) -> Scene:
+    """`belief` with `held` as a scene object at `T_world_object` (replacing any entry of it)."""
+    others = tuple(o for o in belief.objects if o.name != held.name)
+    return Scene((*others, SceneObject(held.name, ObjectRole.MOVABLE, held.geometry, T_world_object)))
+
+
+def fcl_objects(scene: Scene) -> list:
+    """fcl collision objects of `scene` (containers as floor and walls), world frame."""
+    import fcl
+
+    from goalscene.execution.collision import fcl_geometry
+
+    out = []
+    for o in scene.objects:
+        for part in container_parts(o):
+            T = part.T_world_object.matrix
+            out.append(fcl.CollisionObject(fcl_geometry(part.geometry)[0], fcl.Transform(T[:3, :3], T[:3, 3])))
+    return out
+
+
+def gripper_free(T_world_gripper: Pose, obstacles: list, standoff: float) -> bool:
+    """Whether the fully open gripper (palm and pads, `grasping.gripper`) at `T_world_gripper`, swept
+    back along its approach by `standoff` [m], is clear of `obstacles` (`fcl_objects`)."""
+    import fcl
+
+    from goalscene.grasping.gripper import swept_boxes
+
+    request, result = fcl.CollisionRequest(), fcl.CollisionResult()
+    for b in swept_boxes(0.1, standoff):
+        T = T_world_gripper.matrix @ b.T_gripper_box
+        box = fcl.CollisionObject(fcl.Box(*(2 * b.half)), fcl.Transform(T[:3, :3], T[:3, 3]))
+        for o in obstacles:
+            if fcl.collide(box, o, request, result):
+                return False
+    return True

@@ -1,0 +1,81 @@
+"""Refinement of picks through grasping's feasibility: ranks skipped, the caller's own check (the next
+placement), and a pick whose grasp must suit the place that follows."""
+
+import numpy as np
+import pytest
+
+from goalscene.domain.errors import GraspError
+from goalscene.domain.scenefile import load_goal_scene
+from goalscene.domain.types import Action, Geometry, ObjectRole, Pose, Scene, SceneObject
+from goalscene.execution.fetch import READY
+from goalscene.execution.refine import Refiner
+from goalscene.execution.run import gps_grasps
+from goalscene.grasping import first_feasible, rank_grasps, world_checker
+from goalscene.problems.loop_scenes import ROW, TOP, Spec
+from tests.test_loop import write_spec
+
+
+def box_on_table() -> Scene:
+    table = SceneObject(
+        "table", ObjectRole.SURFACE, Geometry("box", (0.6, 1.2, 0.05)), Pose.from_xyz_rpy((0.85, 0, TOP - 0.025))
+    )
+    box = SceneObject(
+        "box", ObjectRole.MOVABLE, Geometry("box", (0.05, 0.05, 0.10)), Pose.from_xyz_rpy((0.65, 0, TOP + 0.05))
+    )
+    return Scene((table, box))
+
+
+def test_first_feasible_skips_ranks_and_asks_the_callers_check():
+    scene = box_on_table()
+    ranking = rank_grasps(scene, "box")
+    checker = world_checker(scene)
+    best = first_feasible(ranking, checker, np.random.default_rng(0))
+    other = first_feasible(ranking, checker, np.random.default_rng(0), skip={best.rank})
+    assert other.rank != best.rank and best.rank not in {r.rank for r in other.rejected}
+    asked: list[int] = []
+
+    def check(k: int) -> str:
+        asked.append(k)
+        return "" if k > best.rank + 3 else "not where it goes next"
+
+    chosen = first_feasible(ranking, checker, np.random.default_rng(0), check=check)
+    assert chosen.rank > best.rank + 3 and chosen.rank == asked[-1]
+    by_check = [r for r in chosen.rejected if r.kind == "check"]
+    assert by_check and all(r.summary == "not where it goes next" and r.rank in asked for r in by_check)
+    with pytest.raises(GraspError, match="'box'.*most often not where it goes next"):
+        first_feasible(ranking, checker, np.random.default_rng(0), check=lambda k: "not where it goes next")
+
+
+@pytest.fixture(scope="module")
+def far_slot(tmp_path_factory):
+    """Block a at q1 goes to slot `far` at x = 0.86 m, beyond where a top-down grasp can put it."""
+    slots = {"q1": ROW["q1"], "q2": ROW["q2"], "far": (0.86, 0.0)}
+    spec = Spec("far", "a far slot", {"a": ("block", "q1"), "b": ("block", "q2")}, slots, ["(pose a far)"])
+    return load_goal_scene(write_spec(spec, tmp_path_factory.mktemp("far")))
+
+
+PICK = Action("pick", ("fetch", "a", "table", "q1"))
+PLACE = Action("place", ("fetch", "a", "table", "far"))
+
+
+def test_a_pick_takes_the_grasp_that_the_next_placement_allows(far_slot):
+    refiner = Refiner(far_slot, gps_grasps(), np.random.default_rng(0))
+    alone = refiner.refine(PICK, far_slot.initial, READY[0])
+    picked = refiner.refine(PICK, far_slot.initial, READY[0], next_action=PLACE)
+    assert picked.grasp_rank > alone.grasp_rank
+    assert any(f"where {PLACE} puts it" in r for r in picked.rejected)
+    assert [s.name for s in picked.segments] == ["transit", "approach", "close", "lift"]
+    q = picked.segments[-1].trajectory.positions[-1]
+    placed = refiner.refine(PLACE, far_slot.initial, q, held=picked.held_after)
+    assert [s.name for s in placed.segments] == ["transfer", "lower", "open", "retreat"]
+    assert np.hypot(*(placed.T_world_placed.translation[:2] - [0.86, 0.0])) < 1e-6
+    for segment in (*picked.segments, *placed.segments):  # what the loop re-checks before sending
+        refiner.validate(segment, far_slot.initial)
+
+
+def test_ranks_that_failed_before_are_not_tried_again(far_slot):
+    refiner = Refiner(far_slot, gps_grasps(), np.random.default_rng(0))
+    first = refiner.refine(PICK, far_slot.initial, READY[0])
+    again = refiner.refine(PICK, far_slot.initial, READY[0], skip=frozenset({first.grasp_rank}))
+    assert again.grasp_rank != first.grasp_rank
+    assert f"rank {first.grasp_rank}: failed before" in again.rejected
