@@ -1,4 +1,5 @@
-"""`goalscene run`: the plan-and-execute loop on a goal scene (a thin wrapper over `execution.run.run_scene`)."""
+"""`goalscene run` and `goalscene demo`: the plan-and-execute loop on a goal scene, and on the default
+one (what `make demo` runs) — thin wrappers over `execution.run.run_scene`."""
 
 from __future__ import annotations
 
@@ -10,21 +11,45 @@ RUN_PARTICLES = 50
 RUN_ITERATIONS = 40
 
 
-def register(subparsers) -> None:
-    from goalscene.perception.commands import add_estimator_options, non_negative_int
+DEMO_OUT = "runs/demo"  # the demo's run folder (make demo's)
 
+
+def register(subparsers) -> None:
     p = subparsers.add_parser(
         "run",
         help="plan and execute a goal scene on the simulated Fetch: perceive, ground, plan, act, re-perceive, replan",
     )
     p.add_argument("problem", help="a goal scene: a PDDL problem file (with its .scene.toml) or a shipped name")
+    _add_run_options(p, "the run folder (default runs/<scene>-seed<S>)")
+    p.set_defaults(func=cmd_run)
+
+    d = subparsers.add_parser(
+        "demo",
+        help="plan and execute the default goal scene (seed) on the simulated Fetch, as make demo does; "
+        f"the report goes to {DEMO_OUT}",
+    )
+    _add_run_options(d, f"the run folder (default {DEMO_OUT})")
+    d.set_defaults(func=cmd_demo)
+
+
+def _add_run_options(p, out_help: str) -> None:
+    from goalscene.perception.commands import add_estimator_options, non_negative_int
+
     add_estimator_options(p)
     p.add_argument("--backend", default="sim", help="the robot backend: sim (MuJoCo, the default)")
-    p.add_argument("--out", default=None, metavar="DIR", help="the run folder (default runs/<scene>-seed<S>)")
+    p.add_argument("--out", default=None, metavar="DIR", help=out_help)
     p.add_argument(
         "--max-replans", type=non_negative_int, default=5, metavar="N", help="replanning limit, >= 0 (default 5)"
     )
-    p.set_defaults(func=cmd_run)
+
+
+def cmd_demo(args) -> int:
+    """`goalscene run seed --out runs/demo` (any option of run's but the scene)."""
+    from goalscene.problems import DEFAULT_SCENE
+
+    args.problem = DEFAULT_SCENE
+    args.out = args.out or DEMO_OUT
+    return cmd_run(args)
 
 
 def cmd_run(args) -> int:

@@ -189,11 +189,12 @@ class Refiner:
             raise MotionError(f"{action}: no grasp candidate for {name}")
         free = self.planner(belief)
         check = self.placement_check(ranking, belief, next_action)
+        params = dataclasses.replace(self.feasibility, max_candidates=len(ranking))  # every candidate, in rank order
         done, rejected = set(skip), [f"rank {k}: failed before" for k in sorted(skip)]
         for _ in range(self.max_candidates):
             try:
                 chosen = first_feasible(
-                    ranking, free.checker, self.rng, params=self.feasibility, q_seed=q, skip=done, check=check
+                    ranking, free.checker, self.rng, params=params, q_seed=q, skip=done, check=check
                 )
             except GraspError as exc:
                 reasons = "; ".join(r for r in rejected if "failed before" not in r)[:400]

@@ -1,4 +1,5 @@
-"""`goalscene plan`, `goalscene validate` and `goalscene demo`: thin wrappers over planner's API.
+"""`goalscene plan` and `goalscene validate`: thin wrappers over planner's API (`goalscene demo`, the
+plan-and-execute loop on the default scene, is execution's).
 
 `plan` and `validate` cross-check the goal scene's sidecar (`<name>.scene.toml`) whenever one
 sits beside the problem, with the library's errors (domain.scenefile.load_goal_scene); a bare
@@ -41,12 +42,6 @@ def register(subparsers) -> None:
     _add_domain(v)
     v.add_argument("--json", action="store_true", help="print the verdict (or the error) as one JSON object")
     v.set_defaults(func=cmd_validate)
-
-    d = subparsers.add_parser("demo", help="plan the default goal scene and print the plan", allow_abbrev=False)
-    d.add_argument(
-        "--engine", default=None, help=f"one of {', '.join(ENGINE_NAMES)} (default: the plan-and-execute engine)"
-    )
-    d.set_defaults(func=cmd_demo)
 
 
 def _add_domain(parser: argparse.ArgumentParser) -> None:
@@ -160,22 +155,4 @@ def cmd_validate(args) -> int:
         print(json.dumps({"status": "valid", "length": verdict.length, "problem": str(path)}, indent=2))
     else:
         print(f"valid plan: {verdict.length} actions reach the goal of {args.problem}")
-    return 0
-
-
-def cmd_demo(args) -> int:
-    from goalscene.domain.scenefile import load_goal_scene
-    from goalscene.planner.engines import RUN_ENGINE, RUN_TIMEOUT
-    from goalscene.planner.planning import plan_problem, raise_for_status
-    from goalscene.problems import DEFAULT_SCENE, resolve_problem
-
-    scene = load_goal_scene(resolve_problem(DEFAULT_SCENE))
-    result = raise_for_status(plan_problem(scene.problem, scene.domain, args.engine or RUN_ENGINE, RUN_TIMEOUT))
-    assert result.plan is not None
-    print(f"; goal scene {scene.name}: {len(scene.initial.objects)} objects, goal {' '.join(map(str, scene.goal))}")
-    print(
-        f"; engine {result.engine}: {len(result.plan)} actions, solved in {result.solve_time:.3f} s "
-        f"({result.total_time:.3f} s with parsing and validation); plan validated"
-    )
-    print(result.plan.to_text(), end="", flush=True)
     return 0

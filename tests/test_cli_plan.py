@@ -1,4 +1,5 @@
-"""`goalscene plan | validate | demo`: output formats and every error case's line and exit code."""
+"""`goalscene plan | validate`: output formats and every error case's line and exit code (`demo` runs the
+loop: tests/test_loop.py)."""
 
 from __future__ import annotations
 
@@ -95,12 +96,6 @@ def test_validate_bad_plan_files(capsys, tmp_path, plan_text, needle):
     plan.write_text(plan_text)
     code, _, err = _run(capsys, "validate", "reverse", plan)
     assert code == InvalidPlanError.exit_code and needle in err and len(err.splitlines()) == 1
-
-
-def test_demo(capsys):
-    code, out, _ = _run(capsys, "demo")
-    assert code == 0 and "engine fast-downward" in out and "validated" in out
-    assert sum(l.startswith("(") for l in out.splitlines()) == 6
 
 
 def _error_cases(tmp_path):

@@ -4,6 +4,7 @@ folder's ROS-shaped trajectories (ground-truth perception for a first view, trac
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 
@@ -86,3 +87,26 @@ def test_put_into_a_bin(tmp_path):
     z = json.loads((tmp_path / "run" / f"step-{len(result.steps):02d}" / "estimate.json").read_text())
     a = next(o for o in z["objects"] if o["name"] == "a")
     assert np.hypot(a["T_world_object"][0][3] - 0.64, a["T_world_object"][1][3] - 0.24) < 0.02
+
+
+def test_demo_runs_the_loop_on_the_default_scene(tmp_path, monkeypatch, capsys):
+    """`goalscene demo` is `goalscene run seed --out runs/demo`, with run's options (the loop itself
+    is the other tests'; here it is stood in for)."""
+    import goalscene.execution.run as run_module
+    from goalscene.cli import main
+    from goalscene.execution.loop import RunResult
+
+    calls = []
+
+    def fake_run_scene(problem, **kwargs):
+        calls.append((problem, kwargs))
+        return RunResult("seed", RunStatus.SUCCEEDED, "the goal holds", 0, (), (), 0, 0, 0.0, 0.0, True, True)
+
+    monkeypatch.setattr(run_module, "run_scene", fake_run_scene)
+    monkeypatch.chdir(tmp_path)
+    assert main(["demo", "--estimator", "ground-truth", "--seed", "3", "--max-replans", "2"]) == 0
+    (problem, kwargs), *rest = calls
+    assert problem == "seed" and not rest
+    assert kwargs["out"] == Path("runs/demo") and (tmp_path / "runs" / "demo").is_dir()
+    assert kwargs["seed"] == 3 and kwargs["settings"].max_replans == 2
+    assert "report: runs/demo/report.png" in capsys.readouterr().out
