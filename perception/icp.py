@@ -13,8 +13,10 @@ the scenes of a batch processed together:
   float64 Cholesky solve and the pose update on the device)), so the loop never waits for the
   host; on CUDA the whole loop is captured in a CUDA graph per (batch size, iterations,
   max_distance) and costs one launch;
-- on "cpu" (backend "kdtree"), SciPy KD-trees per scene (the brute force is slow on a CPU) and
-  NumPy for everything else, batched over scenes and objects.
+- on "cpu" (backend "kdtree"), `perception.icp_kdtree.KDTreeICP`: one SciPy KD-tree per model in
+  its model frame, built once, queried with the observed points carried into each pose's frame
+  (all scenes in one query per object and iteration, SciPy's threads on all cores), objects that
+  stay searched once per call; NumPy for everything else, batched over scenes and objects.
 
 Deviations from the former `ParticleFilter.icp`: the observed points are subsampled once, at
 construction, by a stride to at most `max_points` (default 4000), instead of per call to ~3000 of
@@ -49,7 +51,7 @@ def subsample_stride(n: int, max_points: int) -> int:
     return max(1, -(-int(n) // int(max_points)))
 
 
-def _schedule(iterations: int, max_distance: float) -> np.ndarray:
+def schedule(iterations: int, max_distance: float) -> np.ndarray:
     """Correspondence distance [m] per iteration: max_distance down to max_distance / 4."""
     n = int(iterations)
     return max_distance * 0.25 ** (np.arange(n) / max(n - 1, 1))
@@ -118,7 +120,7 @@ def icp_reference(
         obs = obs_all[near < max_distance]
         if len(obs) < MIN_KEPT:
             continue
-        for dmax in _schedule(iterations, max_distance):
+        for dmax in schedule(iterations, max_distance):
             xs, ns, os_ = [], [], []
             for k in range(K):
                 x = points[k] @ T_s[k, :3, :3].T + T_s[k, :3, 3]
@@ -158,7 +160,8 @@ class SceneICP:
     point) searching its nearest sample (default 16 on CUDA, 1 on the CPU); use_graph: capture the
     loop in a CUDA graph (CUDA only); pad_batches: launch padded batch sizes
     (`perception.graphs.padded_size`, default: with graphs), so that a few graphs serve every batch
-    size. Device buffers are allocated here and grown to the largest batch seen.
+    size; workers: the KD-tree backend's query threads (-1: all cores). Device buffers are
+    allocated here and grown to the largest batch seen.
     """
 
     def __init__(
@@ -175,6 +178,7 @@ class SceneICP:
         nearest_lanes: int | None = None,
         use_graph: bool = True,
         pad_batches: bool | None = None,
+        workers: int = -1,
     ) -> None:
         if not (len(points) == len(normals) == len(radii)) or len(points) == 0:
             raise ValueError("points, normals and radii need one entry per object (at least one)")
@@ -199,6 +203,10 @@ class SceneICP:
         if backend == "warp":
             self._init_warp(lanes, nearest_lanes, use_graph)
             self.pad_batches = self.use_graph if pad_batches is None else bool(pad_batches)
+        else:
+            from goalscene.perception.icp_kdtree import KDTreeICP
+
+            self._kdtree = KDTreeICP(self.points, self.normals, self.radii, self.observed, workers)
 
     # -- public --
 
@@ -228,71 +236,9 @@ class SceneICP:
             raise ValueError(f"T must be (B, {self.K}, 4, 4) or ({self.K}, 4, 4), got {T.shape}")
         mov = _movable_masks(len(T), self.K, movable)
         if len(T) and int(iterations) > 0 and len(self.observed) and mov.any():
-            run = self._run_warp if self.backend == "warp" else self._run_kdtree
+            run = self._run_warp if self.backend == "warp" else self._kdtree
             T = run(T, int(iterations), float(max_distance), mov)
         return T[0] if single else T
-
-    # -- the KD-tree backend (CPU) --
-
-    def _run_kdtree(self, T: np.ndarray, n_it: int, max_distance: float, mov: np.ndarray) -> np.ndarray:
-        """T (B, K, 4, 4) refined in place: one KD-tree of the visible samples per scene and
-        iteration (the only per-scene loop), the normal equations of all (scene, object) pairs
-        summed by one segmented reduction and solved by one batched solve."""
-        from scipy.spatial import cKDTree
-
-        B, K = len(T), self.K
-        obs, owner = self.observed, self._owner
-        # only points within reach of a movable object can move one (the others may still claim
-        # them: every object's samples are in the tree), so the rest are not queried at all
-        near = np.full((B, len(obs)), np.inf)
-        for k in range(K):
-            rows = np.flatnonzero(mov[:, k])
-            if rows.size:
-                reach = np.linalg.norm(obs[None] - T[rows, k, None, :3, 3], axis=2) - self.radii[k]
-                near[rows] = np.minimum(near[rows], reach)
-        keep = near < max_distance  # (B, N)
-        active = np.flatnonzero(keep.sum(axis=1) >= MIN_KEPT)
-        kept = [np.flatnonzero(keep[b]) for b in range(B)]
-        for dmax in _schedule(n_it, max_distance):
-            t = T[:, :, :3, 3]
-            X, Nn = np.empty((B, len(owner), 3)), np.empty((B, len(owner), 3))  # (B, S, 3) camera frame
-            for k, sl in enumerate(self._slices):
-                RT = np.swapaxes(T[:, k, :3, :3], 1, 2)
-                X[:, sl] = self.points[k] @ RT + t[:, k, None]
-                Nn[:, sl] = self.normals[k] @ RT
-            vis = np.einsum("bsi,bsi->bs", X, Nn) < 0
-            lb, ls, lo = [], [], []
-            for b in active:
-                vs = np.flatnonzero(vis[b])
-                if len(vs) == 0:
-                    continue
-                d, j = cKDTree(X[b, vs]).query(obs[kept[b]], k=1, distance_upper_bound=dmax)
-                ok = np.isfinite(d)
-                lb.append(np.full(int(ok.sum()), b))
-                ls.append(vs[j[ok]])
-                lo.append(kept[b][ok])
-            if not lb:
-                continue
-            sb, ss, so = np.concatenate(lb), np.concatenate(ls), np.concatenate(lo)
-            gid = sb * K + owner[ss]
-            src, nn, dst = X[sb, ss], Nn[sb, ss], obs[so]
-            A = np.concatenate([np.cross(src - t[sb, owner[ss]], nn), nn], axis=1)  # (M, 6)
-            rhs = -np.einsum("ij,ij->i", src - dst, nn)
-            order = np.argsort(gid, kind="stable")
-            groups, first, m = np.unique(gid[order], return_index=True, return_counts=True)
-            step = (m >= MIN_ROWS) & mov[groups // K, groups % K]
-            if not step.any():
-                continue
-            A, rhs = A[order], rhs[order]
-            H = np.add.reduceat(A[:, :, None] * A[:, None, :], first, axis=0)[step]  # (G, 6, 6)
-            g = np.add.reduceat(A * rhs[:, None], first, axis=0)[step]
-            groups, m = groups[step], m[step]
-            H += 1e-6 * m[:, None, None] * np.eye(6)
-            x = np.linalg.solve(H, g[..., None])[..., 0]  # (G, 6)
-            bq, kq = np.divmod(groups, K)
-            T[bq, kq, :3, :3] = exp_so3(x[:, :3]) @ T[bq, kq, :3, :3]
-            T[bq, kq, :3, 3] += x[:, 3:]
-        return T
 
     # -- the Warp backend (CUDA; also runs on the CPU) --
 
@@ -356,7 +302,7 @@ class SceneICP:
             outputs=[self._keep],
             device=dev,
         )
-        for dmax in _schedule(n_it, max_distance):
+        for dmax in schedule(n_it, max_distance):
             wp.launch(
                 kernels.icp_transform,
                 dim=(B, S),
