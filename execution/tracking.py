@@ -139,7 +139,7 @@ class BeliefTracker:
             tracked, unexplained, seen = self.track(frame, names, prior, moved)
             if unexplained <= self.max_unexplained and all(c >= MIN_SEEN for c in seen.values()):
                 return Perceived(tracked, "tracked", unexplained)
-        est = self.estimator.estimate(frame, names, rng)
+        est = self.estimator.estimate(frame, names, rng, static=self.static)
         if identities is not None:
             poses = same_shape_assignment({o.name: o.T_world_object for o in est.objects}, self.geometries, identities)
             T_cw = est.T_world_camera.inverse()

@@ -13,8 +13,9 @@ rendered where nothing was observed therefore do not count). Two forms (`Likelih
 
 Strategy "roi" (default) casts only the pixels inside each particle's region of interest (the
 union of its objects' projected bounding spheres) and fuses render and score, so no image is
-written: everything outside renders the static support alone, whose terms are summed once per
-observation. Strategy "naive" casts every pixel against every object (the reference it is
+written: everything outside renders the static scene alone (the support plane, or the frame's
+static image of the known static parts and the bounded support: `perception.renderer`), whose
+terms are summed once per observation. Strategy "naive" casts every pixel against every object (the reference it is
 benchmarked against). On CUDA the iteration is captured in a CUDA graph per particle count.
 
 Strategy "raster" (fastest on a GPU, ~9x roi at 640x480 on an H100) projects every triangle of
@@ -49,6 +50,7 @@ from goalscene.perception.kernels import shared as shared_kernels
 from goalscene.perception.models import ModelLibrary
 from goalscene.perception.observation import clean_depth
 from goalscene.perception.renderer import SceneRenderer
+from goalscene.perception.static_scene import StaticScene
 
 MODES = ("seed", "robust")
 STRATEGIES = ("roi", "raster", "naive")
@@ -121,7 +123,10 @@ class SceneLikelihood:
     the observation comes from; max_particles: the most particles one evaluate() takes; device:
     "cpu" or "cuda[:N]" (UnknownChoiceError otherwise); T_camera_support (4, 4): the support plane,
     z = 0 of that frame, static known geometry, infinite unless support_half_extents (x, y) [m] make
-    it a finite table top (see `perception.renderer`); strategy: "roi", "raster" or "naive";
+    it a finite table top (see `perception.renderer`); static: the frame's known static parts and
+    the support's observed extent (`perception.static_scene.StaticScene`), rendered once into the
+    static image every hypothesis is drawn over (None: the support alone, cast per ray); strategy:
+    "roi", "raster" or "naive";
     threads_per_particle: ROI walkers per particle (default 512 on CUDA, 1 on the CPU); use_graph:
     capture each iteration in a CUDA graph (CUDA only); pixel_stride: score every s-th pixel;
     pad_batches: launch padded batch sizes (`perception.graphs.padded_size`, default: with graphs),
@@ -139,6 +144,7 @@ class SceneLikelihood:
         params: LikelihoodParams = LikelihoodParams(),
         T_camera_support: np.ndarray | None = None,
         support_half_extents: tuple[float, float] | None = None,
+        static: StaticScene | None = None,
         strategy: str = "roi",
         threads_per_particle: int | None = None,
         use_graph: bool = True,
@@ -160,6 +166,7 @@ class SceneLikelihood:
             device=device,
             T_camera_support=T_camera_support,
             support_half_extents=support_half_extents,
+            static=static,
         )
         r = self.renderer
         dev = r.device
@@ -250,9 +257,7 @@ class SceneLikelihood:
             inputs=[
                 self._obs_depth,
                 self._obs_normals,
-                r.plane,
-                r.extent,
-                r.has_plane,
+                *r.static_args,
                 *r.camera_args,
                 *self._score_consts,
             ],
@@ -285,9 +290,7 @@ class SceneLikelihood:
                 r.origin_object,
                 r.boxes,
                 r.roi,
-                r.plane,
-                r.extent,
-                r.has_plane,
+                *r.static_args,
                 *r.camera_args,
                 self._obs_depth,
                 self._obs_normals,
@@ -328,9 +331,7 @@ class SceneLikelihood:
                 self._face_planes,
                 self._tri_slot,
                 r.roi,
-                r.plane,
-                r.extent,
-                r.has_plane,
+                *r.static_args,
                 *r.camera_args,
                 W,
                 self._obs_depth,
@@ -354,9 +355,7 @@ class SceneLikelihood:
                 r.R_object_camera,
                 r.origin_object,
                 r.boxes,
-                r.plane,
-                r.extent,
-                r.has_plane,
+                *r.static_args,
                 *r.camera_args,
                 self._obs_depth,
                 self._obs_normals,

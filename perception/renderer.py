@@ -8,6 +8,11 @@ The support surface is the z = 0 plane of `T_camera_support` (its normal is that
 known static geometry, infinite unless `support_half_extents` (x, y) [m] make it a finite
 rectangle (a table top) centred on that frame's origin. Without `T_camera_support` the static
 scene is empty.
+
+With a `perception.static_scene.StaticScene` (the known static parts and the support's observed
+extent), the static scene is instead a static image rendered once (`render_static_image`) at the
+renderer's resolution: per pixel the nearest of the bounded support and the static parts, which
+every hypothesis's objects are then drawn in front of (`kernels.shared.static_hit`).
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from goalscene.domain.errors import UnknownChoiceError, choices_message
 from goalscene.domain.types import CameraIntrinsics
 from goalscene.perception.kernels import render as kernels
 from goalscene.perception.models import ModelLibrary
+from goalscene.perception.static_scene import StaticScene
 
 
 def resolve_device(device: str) -> wp.Device:
@@ -45,6 +51,7 @@ class SceneRenderer:
         device: str = "cpu",
         T_camera_support: np.ndarray | None = None,
         support_half_extents: tuple[float, float] | None = None,
+        static: StaticScene | None = None,
     ) -> None:
         if max_particles < 1:
             raise ValueError(f"max_particles must be at least 1, got {max_particles}")
@@ -108,6 +115,21 @@ class SceneRenderer:
                 extent = ex
         self.plane = wp.mat44(*plane.reshape(-1).tolist())
         self.extent = wp.vec2(float(extent[0]), float(extent[1]))
+        self.has_static = 0
+        self.static: wp.array = wp.zeros((1, 1), dtype=wp.vec4, device=dev)  # read only with has_static
+        if static is not None:
+            self.static = render_static_image(static, intrinsics, self.plane, self.extent, self.has_plane, dev)
+            self.has_static = 1
+
+    @property
+    def static_args(self) -> tuple:
+        """The kernels' static-scene arguments: plane, extent, has_plane, static image, has_static."""
+        return (self.plane, self.extent, self.has_plane, self.static, self.has_static)
+
+    def static_image(self) -> np.ndarray | None:
+        """The static image (H, W, 4) float32: (t [m], normal facing the camera), t = 1e10 where
+        nothing static is hit; None without a static scene (the support is then cast per ray)."""
+        return self.static.numpy() if self.has_static else None
 
     @property
     def camera_args(self) -> tuple[float, float, float, float]:
@@ -174,12 +196,80 @@ class SceneRenderer:
                 self.R_object_camera,
                 self.origin_object,
                 self.boxes,
-                self.plane,
-                self.extent,
-                self.has_plane,
+                *self.static_args,
                 *self.camera_args,
             ],
             outputs=[depth, normals],
             device=self.device,
         )
         return depth.numpy(), normals.numpy()
+
+
+def render_static_image(
+    static: StaticScene,
+    intrinsics: CameraIntrinsics,
+    plane: wp.mat44,
+    extent: wp.vec2,
+    has_plane: int,
+    device: wp.Device,
+) -> wp.array:
+    """The static image (H, W) of vec4 (t [m], normal facing the camera; t = 1e10 where missed):
+    the support plane (`plane`, `extent`, `has_plane` as the renderer holds them) within
+    `static.bound`, and `static`'s parts (`kernels.render.render_static`; reference:
+    `perception.static_scene.render_static_reference`)."""
+    k = intrinsics
+    out = wp.zeros((k.height, k.width), dtype=wp.vec4, device=device)
+    mesh = _static_mesh(static, device)
+    bound: wp.array = wp.array(static.bound.reshape(-1, 3), dtype=wp.vec3, device=device)
+    wp.launch(
+        kernels.render_static,
+        dim=(k.height, k.width),
+        inputs=[
+            mesh.id if mesh is not None else wp.uint64(0),
+            int(mesh is not None),
+            plane,
+            extent,
+            int(has_plane),
+            bound,
+            float(k.fx),
+            float(k.fy),
+            float(k.cx),
+            float(k.cy),
+        ],
+        outputs=[out],
+        device=device,
+    )
+    wp.synchronize_device(device)  # the mesh lives until here
+    return out
+
+
+def static_distance(
+    static: StaticScene, points: np.ndarray, max_dist: float, device: str | wp.Device = "cpu"
+) -> np.ndarray:
+    """Distance (N,) [m] of camera-frame points (N, 3) to the static parts (`kernels.render.static_distance`),
+    capped at `max_dist` [m]; all `max_dist` without parts (reference: `static_scene.static_distance_reference`)."""
+    pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+    dev = resolve_device(device) if isinstance(device, str) else device
+    mesh = _static_mesh(static, dev)
+    if mesh is None or len(pts) == 0:
+        return np.full(len(pts), float(max_dist))
+    wp.load_module(kernels, device=dev)
+    out = wp.zeros(len(pts), dtype=float, device=dev)
+    wp.launch(
+        kernels.static_distance,
+        dim=len(pts),
+        inputs=[mesh.id, wp.array(pts, dtype=wp.vec3, device=dev), float(max_dist)],
+        outputs=[out],
+        device=dev,
+    )
+    return out.numpy().astype(np.float64)
+
+
+def _static_mesh(static: StaticScene, device: wp.Device) -> wp.Mesh | None:
+    """The static parts as one Warp mesh (BVH) on `device`, None without parts; the caller keeps
+    it alive until the launches that use its id have finished."""
+    if not static.has_parts:
+        return None
+    pts: wp.array = wp.array(static.vertices, dtype=wp.vec3, device=device)
+    idx: wp.array = wp.array(static.faces.reshape(-1), dtype=wp.int32, device=device)
+    return wp.Mesh(points=pts, indices=idx, bvh_constructor="sah")

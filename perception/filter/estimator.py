@@ -26,9 +26,11 @@ def spread(particles: np.ndarray, weights: np.ndarray, T_best: np.ndarray) -> tu
 class ParticleFilterEstimator(PoseEstimator):
     """The default perception plugin: the scene particle filter (options: FilterParams fields,
     `device`, and `scorer` for a custom scoring callable). After an estimate, `last_result` holds
-    the filter's `FilterResult` and `last_filter` the filter itself."""
+    the filter's `FilterResult` and `last_filter` the filter itself. The known static parts passed
+    to `estimate(..., static=...)` are drawn into every hypothesis (`ParticleFilter`'s `static`)."""
 
     name = "particle-filter"
+    uses_static_parts = True
 
     def __init__(self, *, device: str = "cpu", scorer: Scorer | None = None, **options) -> None:
         fields = set(FilterParams.__dataclass_fields__)
@@ -43,11 +45,13 @@ class ParticleFilterEstimator(PoseEstimator):
         self.last_result: FilterResult | None = None
         self.last_filter: ParticleFilter | None = None
 
-    def _estimate(self, frame, names, rng, progress):
+    def _estimate(self, frame, names, rng, progress, static=None):
         from goalscene.perception.frames import load_meshes
 
         meshes = load_meshes(frame, names)
-        pf = ParticleFilter(meshes, names, frame, rng, self.params, scorer=self.scorer, device=self.device)
+        pf = ParticleFilter(
+            meshes, names, frame, rng, self.params, scorer=self.scorer, device=self.device, static=static
+        )
         res = pf.run(progress)
         if not np.isfinite(res.score):
             raise PerceptionError("the particle filter found no feasible scene")

@@ -15,6 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from goalscene.domain.types import Scene
 from goalscene.perception.filter import moves
 from goalscene.perception.filter.annealing import (
     Schedule,
@@ -34,6 +35,7 @@ from goalscene.perception.filter.shapes import ShapePrior
 from goalscene.perception.frames import Frame
 from goalscene.perception.plugin import Progress
 from goalscene.perception.resampling import normalized_weights
+from goalscene.perception.static_scene import StaticScene, make_static_scene, observed_extent
 from goalscene.perception.support import SupportPlane, fit_support_plane
 
 
@@ -78,7 +80,10 @@ class ParticleFilter:
 
     meshes: name -> trimesh.Trimesh of each object (model frame [m]); scorer: maps scenes
     (P, K, 4, 4) to log-likelihoods (default: `RenderScorer`); plane: the support plane (default:
-    fitted to the frame's depth with `rng`); params: default `FilterParams()`."""
+    fitted to the frame's depth with `rng`); params: default `FilterParams()`; static: the known
+    static parts (table, shelf, bin) in the world frame (needs the frame's T_world_camera): drawn
+    into every hypothesis's render with the support bounded by its observed extent, and their
+    points taken out of the foreground (`perception.static_scene`; None: the support plane alone)."""
 
     def __init__(
         self,
@@ -91,6 +96,7 @@ class ParticleFilter:
         scorer: Scorer | None = None,
         device: str = "cpu",
         plane: SupportPlane | None = None,
+        static: Scene | None = None,
     ) -> None:
         t0 = time.perf_counter()
         self.names = tuple(names)
@@ -98,10 +104,21 @@ class ParticleFilter:
         self.rng = rng
         self.frame = frame
         self.plane = plane if plane is not None else fit_support_plane(frame.depth, frame.intrinsics, rng)
+        self.static: StaticScene | None = None
+        if static is not None:
+            bound = observed_extent(frame.depth, frame.intrinsics, self.plane)
+            self.static = make_static_scene(static, frame.T_world_camera, bound)
         self.priors = [ShapePrior.of(meshes[n], device) for n in self.names]
         r_max = max(q.radius for q in self.priors)
         self.foreground = find_foreground(
-            frame, self.plane, r_max, p.foreground_height, p.cluster_radius, p.min_object_height
+            frame,
+            self.plane,
+            r_max,
+            p.foreground_height,
+            p.cluster_radius,
+            p.min_object_height,
+            static=self.static,
+            device=device,
         )
         self.proposals = Proposals(p, self.priors, self.plane, frame.intrinsics, self.foreground, rng)
         if scorer is None:
@@ -109,7 +126,8 @@ class ParticleFilter:
 
             models = ModelLibrary.from_trimesh({n: meshes[n] for n in self.names})
             res = p.resolution if p.resolution is not None else 1.0 / max(1, int(round(frame.intrinsics.fx / p.focal)))
-            scorer = RenderScorer(models, self.names, frame, self.plane, max(p.particles, p.score_batch), res, device)
+            capacity = max(p.particles, p.score_batch)
+            scorer = RenderScorer(models, self.names, frame, self.plane, capacity, res, device, static=self.static)
         self.scorer = scorer
         dev = str(scorer.likelihood.device.alias if isinstance(scorer, RenderScorer) else device)
         capacity = max(p.particles, p.score_batch)

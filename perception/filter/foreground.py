@@ -13,9 +13,11 @@ from scipy.spatial import cKDTree
 from goalscene.domain.errors import ObservationError
 from goalscene.perception.filter.shapes import ShapePrior
 from goalscene.perception.frames import Frame
+from goalscene.perception.static_scene import StaticScene
 from goalscene.perception.support import SupportPlane, depth_points
 
 VOXEL = 0.005  # [m] the foreground cells' size
+STATIC_MARGIN = 0.008  # [m] a point this near a known static part is the part's, not an object's
 
 
 @dataclass(frozen=True, eq=False)
@@ -37,9 +39,14 @@ def find_foreground(
     foreground_height: float,
     cluster_radius: float,
     min_object_height: float,
+    *,
+    static: StaticScene | None = None,
+    device: str = "cpu",
 ) -> Foreground:
     """The points of `frame` higher than `foreground_height` [m] above `plane` (and lower than
-    4 `max_radius` + 10 cm), over the region the plane's inliers cover; their cells clustered
+    4 `max_radius` + 10 cm), over the region the plane's inliers cover, and farther than
+    STATIC_MARGIN from the `static` parts (their distance by a Warp kernel on `device`: a bin's
+    walls and floor are not an object's); their cells clustered
     (connected within `cluster_radius` [m]), the clusters of fewer than 10 cells or lower than
     `min_object_height` [m] dropped (a warped or raised patch of table). ObservationError if fewer
     than 10 points are above the plane."""
@@ -52,6 +59,10 @@ def find_foreground(
     lo, hi = np.percentile(xy[inl], 1, axis=0) - 0.02, np.percentile(xy[inl], 99, axis=0) + 0.02
     over = np.all((xy >= lo) & (xy <= hi), axis=1)
     fg = pts[(h > foreground_height) & (h < 4 * max_radius + 0.1) & over]
+    if static is not None and static.has_parts:
+        from goalscene.perception.renderer import static_distance
+
+        fg = fg[static_distance(static, fg, 2 * STATIC_MARGIN, device) > STATIC_MARGIN]
     if len(fg) < 10:
         raise ObservationError("no points above the support plane: nothing to estimate the objects from")
     vox = np.unique(np.floor(fg / VOXEL).astype(np.int64), axis=0, return_inverse=True)

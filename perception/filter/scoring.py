@@ -9,6 +9,7 @@ import numpy as np
 
 from goalscene.domain.types import CameraIntrinsics
 from goalscene.perception.frames import Frame
+from goalscene.perception.static_scene import StaticScene
 from goalscene.perception.support import SupportPlane
 
 
@@ -37,7 +38,8 @@ def scaled_intrinsics(k: CameraIntrinsics, step: int, height: int, width: int) -
 
 
 class RenderScorer:
-    """Log-likelihoods from the Warp renderer (`SceneLikelihood`) at a reduced resolution."""
+    """Log-likelihoods from the Warp renderer (`SceneLikelihood`) at a reduced resolution; with a
+    `static` scene (camera frame), every hypothesis is drawn over its static image."""
 
     def __init__(
         self,
@@ -48,6 +50,8 @@ class RenderScorer:
         max_particles: int,
         resolution: float,
         device: str = "cpu",
+        *,
+        static: StaticScene | None = None,
     ) -> None:
         from goalscene.perception.likelihood import SceneLikelihood
 
@@ -64,6 +68,7 @@ class RenderScorer:
             max_particles,
             device=device,
             T_camera_support=plane.T_camera_support.matrix,
+            static=static,
             strategy=strategy,
         )
         self.likelihood.set_observation(depth, self._normals(depth))

@@ -16,7 +16,7 @@ from goalscene.perception.kernels.shared import (
     pixel_dir,
     roi_grid,
     roi_pixel,
-    support_hit,
+    static_hit,
 )
 
 MODE_SEED = wp.constant(0)
@@ -49,6 +49,8 @@ def background_terms(
     plane: wp.mat44,
     extent: wp.vec2,
     has_plane: int,
+    static_img: wp.array2d(dtype=wp.vec4),
+    has_static: int,
     fx: float,
     fy: float,
     cx: float,
@@ -59,7 +61,7 @@ def background_terms(
     stride: int,
     terms: wp.array2d(dtype=wp.vec2),
 ):
-    """Per pixel, the terms of the static scene alone (the support, no object): every pixel that no
+    """Per pixel, the terms of the static scene alone (`static_hit`, no object): every pixel that no
     object covers scores this, the same for all particles, so it is summed once per observation.
     Only the pixels on the scoring grid (u and v multiples of `stride`) count."""
     v, u = wp.tid()
@@ -68,7 +70,7 @@ def background_terms(
         terms[v, u] = wp.vec2(0.0, 0.0)
         return
     d = pixel_dir(u, v, fx, fy, cx, cy)
-    s = support_hit(d, plane, extent, has_plane)
+    s = static_hit(u, v, d, plane, extent, has_plane, static_img, has_static)
     h = wp.vec4(0.0, 0.0, 0.0, 0.0)
     if s[0] < NO_HIT:
         h = s
@@ -85,6 +87,8 @@ def score_roi(
     plane: wp.mat44,
     extent: wp.vec2,
     has_plane: int,
+    static_img: wp.array2d(dtype=wp.vec4),
+    has_static: int,
     fx: float,
     fy: float,
     cx: float,
@@ -117,7 +121,22 @@ def score_roi(
         D = obs_depth[v, u]
         if D > 0.0:
             d = pixel_dir(u, v, fx, fy, cx, cy)
-            h = cast_scene(p, u, v, d, mesh_ids, R_object_camera, origin_object, boxes, 1, plane, extent, has_plane)
+            h = cast_scene(
+                p,
+                u,
+                v,
+                d,
+                mesh_ids,
+                R_object_camera,
+                origin_object,
+                boxes,
+                1,
+                plane,
+                extent,
+                has_plane,
+                static_img,
+                has_static,
+            )
             e = pixel_terms(D, obs_normals[v, u], h, mode, inv_tau_d, inv_tau_n)
             b = background[v, u]
             s1 += wp.float64(e[0]) - wp.float64(b[0])
@@ -135,6 +154,8 @@ def score_naive(
     plane: wp.mat44,
     extent: wp.vec2,
     has_plane: int,
+    static_img: wp.array2d(dtype=wp.vec4),
+    has_static: int,
     fx: float,
     fy: float,
     cx: float,
@@ -154,7 +175,9 @@ def score_naive(
     u = gu * stride
     v = gv * stride
     d = pixel_dir(u, v, fx, fy, cx, cy)
-    h = cast_scene(p, u, v, d, mesh_ids, R_object_camera, origin_object, boxes, 0, plane, extent, has_plane)
+    h = cast_scene(
+        p, u, v, d, mesh_ids, R_object_camera, origin_object, boxes, 0, plane, extent, has_plane, static_img, has_static
+    )
     D = obs_depth[v, u]
     if D > 0.0:
         e = pixel_terms(D, obs_normals[v, u], h, mode, inv_tau_d, inv_tau_n)
@@ -255,6 +278,8 @@ def score_zbuffer(
     plane: wp.mat44,
     extent: wp.vec2,
     has_plane: int,
+    static_img: wp.array2d(dtype=wp.vec4),
+    has_static: int,
     fx: float,
     fy: float,
     cx: float,
@@ -297,7 +322,7 @@ def score_zbuffer(
                 T = T_camera_objects[p, tri_slot[f]]
                 nc = wp.transform_vector(T, wp.vec3(fp[0], fp[1], fp[2]))
                 d = pixel_dir(u, v, fx, fy, cx, cy)
-                sup = support_hit(d, plane, extent, has_plane)
+                sup = static_hit(u, v, d, plane, extent, has_plane, static_img, has_static)
                 best = sup[0]
                 nrm = wp.vec3(sup[1], sup[2], sup[3])
                 den = wp.dot(d, nc)

@@ -9,7 +9,7 @@ conventions are those of `kernels.shared`.
 
 import warp as wp
 
-from goalscene.perception.kernels.shared import NO_HIT, face_camera, pixel_dir, support_hit
+from goalscene.perception.kernels.shared import NO_HIT, face_camera, pixel_dir, static_hit, support_hit
 
 
 @wp.func
@@ -168,11 +168,14 @@ def cast_scene(
     plane: wp.mat44,
     extent: wp.vec2,
     has_plane: int,
+    static_img: wp.array2d(dtype=wp.vec4),
+    has_static: int,
 ) -> wp.vec4:
     """Nearest hit of pixel (u, v)'s ray in particle p: (z, normal), z = 0 where nothing is hit.
 
-    With `use_boxes`, an object is only cast against where the pixel lies in its sphere box."""
-    s = support_hit(d, plane, extent, has_plane)
+    The static scene (`static_hit`) is the first candidate; with `use_boxes`, an object is only
+    cast against where the pixel lies in its sphere box."""
+    s = static_hit(u, v, d, plane, extent, has_plane, static_img, has_static)
     best = s[0]
     n = wp.vec3(s[1], s[2], s[3])
     K = mesh_ids.shape[0]
@@ -201,6 +204,8 @@ def render_images(
     plane: wp.mat44,
     extent: wp.vec2,
     has_plane: int,
+    static_img: wp.array2d(dtype=wp.vec4),
+    has_static: int,
     fx: float,
     fy: float,
     cx: float,
@@ -211,6 +216,69 @@ def render_images(
     """Render (P, H, W) depth [m] and camera-frame normals of every particle."""
     p, v, u = wp.tid()
     d = pixel_dir(u, v, fx, fy, cx, cy)
-    h = cast_scene(p, u, v, d, mesh_ids, R_object_camera, origin_object, boxes, 1, plane, extent, has_plane)
+    h = cast_scene(
+        p, u, v, d, mesh_ids, R_object_camera, origin_object, boxes, 1, plane, extent, has_plane, static_img, has_static
+    )
     depth[p, v, u] = h[0]
     normals[p, v, u] = wp.vec3(h[1], h[2], h[3])
+
+
+# --- the static scene, rendered once per frame ---
+
+
+@wp.func
+def within_bound(x: float, y: float, bound: wp.array(dtype=wp.vec3)) -> bool:
+    """Whether support-frame point (x, y) [m] satisfies every half-plane a x + b y <= c of `bound`."""
+    outside = int(0)
+    for i in range(bound.shape[0]):
+        b = bound[i]
+        if b[0] * x + b[1] * y > b[2]:
+            outside = 1
+    return outside == 0
+
+
+@wp.kernel
+def render_static(
+    mesh: wp.uint64,
+    has_mesh: int,
+    plane: wp.mat44,
+    extent: wp.vec2,
+    has_plane: int,
+    bound: wp.array(dtype=wp.vec3),
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    out: wp.array2d(dtype=wp.vec4),
+):
+    """The static image (H, W): per pixel, (t, normal facing the camera) of the nearest of the
+    support plane, where its hit lies within `bound` (support-frame half-planes; none: unbounded),
+    and the static parts' `mesh` (camera frame, `has_mesh`); t = NO_HIT where neither is hit."""
+    v, u = wp.tid()
+    d = pixel_dir(u, v, fx, fy, cx, cy)
+    s = support_hit(d, plane, extent, has_plane)
+    if s[0] < NO_HIT and bound.shape[0] > 0:
+        q = s[0] * d - wp.vec3(plane[0, 3], plane[1, 3], plane[2, 3])
+        x = wp.dot(q, wp.vec3(plane[0, 0], plane[1, 0], plane[2, 0]))
+        y = wp.dot(q, wp.vec3(plane[0, 1], plane[1, 1], plane[2, 1]))
+        if not within_bound(x, y, bound):
+            s = wp.vec4(NO_HIT, 0.0, 0.0, 0.0)
+    if has_mesh != 0:
+        h = wp.mesh_query_ray(mesh, wp.vec3(0.0, 0.0, 0.0), d, s[0])
+        if h.result and h.t > 0.0 and h.t < s[0]:
+            n = face_camera(h.normal, d)
+            s = wp.vec4(h.t, n[0], n[1], n[2])
+    out[v, u] = s
+
+
+@wp.kernel
+def static_distance(mesh: wp.uint64, points: wp.array(dtype=wp.vec3), max_dist: float, out: wp.array(dtype=float)):
+    """Per point (camera frame [m]), its distance [m] to the static parts' `mesh`, or `max_dist`
+    where none of it lies nearer."""
+    i = wp.tid()
+    p = points[i]
+    q = wp.mesh_query_point_no_sign(mesh, p, max_dist)
+    dist = max_dist
+    if q.result:
+        dist = wp.min(wp.length(p - wp.mesh_eval_position(mesh, q.face, q.u, q.v)), max_dist)
+    out[i] = dist

@@ -4,6 +4,12 @@ module that calls them), and the one buffer-clearing kernel of the likelihood's 
 Conventions: pixel (u, v) has its centre at integer coordinates and its ray direction
 ((u - cx)/fx, (v - cy)/fy, 1), so a hit's ray parameter t is its depth z [m]. The support plane is
 a (4, 4) T_camera_support: columns x axis, y axis, normal (z axis), origin, camera frame.
+
+The static scene of a pixel is either that support plane (cast per ray), or, where the frame knows
+its static parts (`has_static`), the frame's static image: (H, W) vec4 (t, normal facing the
+camera) rendered once (`kernels.render.render_static`: the support bounded by its observed extent
+and the known static parts), t = NO_HIT where nothing static is hit. `static_hit` is the one
+place the kernels read it.
 """
 
 import warp as wp
@@ -59,6 +65,24 @@ def support_hit(d: wp.vec3, plane: wp.mat44, extent: wp.vec2, has_plane: int) ->
     if t < NO_HIT:
         n = face_camera(wp.vec3(plane[0, 2], plane[1, 2], plane[2, 2]), d)
     return wp.vec4(t, n[0], n[1], n[2])
+
+
+@wp.func
+def static_hit(
+    u: int,
+    v: int,
+    d: wp.vec3,
+    plane: wp.mat44,
+    extent: wp.vec2,
+    has_plane: int,
+    static_img: wp.array2d(dtype=wp.vec4),
+    has_static: int,
+) -> wp.vec4:
+    """The static scene's hit of pixel (u, v), ray direction d: (t, normal facing the camera), t =
+    NO_HIT where nothing static is hit. The static image where there is one, else `support_hit`."""
+    if has_static != 0:
+        return static_img[v, u]
+    return support_hit(d, plane, extent, has_plane)
 
 
 @wp.func
