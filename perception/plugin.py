@@ -48,14 +48,13 @@ class PoseEstimator(ABC):
     """Estimate every expected object's pose in a frame. Subclasses implement `_estimate`.
 
     `estimate` validates the request (each name known to the frame; an observation to work on)
-    and fills in the world frame; `needs_models` / `needs_ground_truth` say what a plugin reads;
-    `uses_static_parts`: its `_estimate` takes the known static scene parts (keyword `static`).
+    and fills in the world frame; `needs_models` / `needs_ground_truth` say what a plugin reads.
+    A plugin that uses the known static scene parts overrides `_estimate_static`.
     """
 
     name: str = ""
     needs_models: bool = True
     needs_ground_truth: bool = False
-    uses_static_parts: bool = False
 
     def estimate(
         self,
@@ -68,7 +67,7 @@ class PoseEstimator(ABC):
     ) -> SceneEstimate:
         """The poses of `object_names` in `frame`. `static`: the known static scene parts (table,
         shelf, bin; world frame, so the frame needs its T_world_camera), for a plugin that uses
-        them (`uses_static_parts`), ignored by the others; None: only what the frame shows."""
+        them (`_estimate_static`), ignored by the others; None: only what the frame shows."""
         names = tuple(object_names)
         if not names:
             raise PerceptionError("no objects to estimate: pass at least one name")
@@ -80,18 +79,22 @@ class PoseEstimator(ABC):
                 raise UnknownObjectError(choices_message("object", n, list(frame.names)))
         if not np.any(frame.depth > 0):
             raise ObservationError("the depth image has no valid pixel")
-        if static is not None and self.uses_static_parts:
-            if frame.T_world_camera is None:
-                raise ObservationError("the static scene parts need the frame's T_world_camera (the camera pose)")
-            return self._estimate(frame, names, rng, progress, static=static)
+        if static is not None:
+            return self._estimate_static(frame, names, rng, progress, static)
         return self._estimate(frame, names, rng, progress)
 
     @abstractmethod
     def _estimate(
         self, frame: Frame, names: tuple[str, ...], rng: np.random.Generator, progress: Progress | None
     ) -> SceneEstimate:
-        """The estimate for validated `names` (with keyword `static`, a Scene, where the plugin
-        `uses_static_parts` and the caller passed them)."""
+        """The estimate for validated `names`."""
+
+    def _estimate_static(
+        self, frame: Frame, names: tuple[str, ...], rng: np.random.Generator, progress: Progress | None, static: Scene
+    ) -> SceneEstimate:
+        """The estimate for validated `names` given the known `static` scene parts (world frame);
+        by default they are ignored (`_estimate`)."""
+        return self._estimate(frame, names, rng, progress)
 
 
 def world_camera(frame: Frame, rng: np.random.Generator) -> Pose:

@@ -30,7 +30,6 @@ class ParticleFilterEstimator(PoseEstimator):
     to `estimate(..., static=...)` are drawn into every hypothesis (`ParticleFilter`'s `static`)."""
 
     name = "particle-filter"
-    uses_static_parts = True
 
     def __init__(self, *, device: str = "cpu", scorer: Scorer | None = None, **options) -> None:
         fields = set(FilterParams.__dataclass_fields__)
@@ -44,6 +43,9 @@ class ParticleFilterEstimator(PoseEstimator):
         self.scorer = scorer
         self.last_result: FilterResult | None = None
         self.last_filter: ParticleFilter | None = None
+
+    def _estimate_static(self, frame, names, rng, progress, static):
+        return self._estimate(frame, names, rng, progress, static=static)
 
     def _estimate(self, frame, names, rng, progress, static=None):
         from goalscene.perception.frames import load_meshes
