@@ -4,9 +4,13 @@ perceive, ground again — replanning until the goal scene holds.
 `Loop.run` drives one goal scene on one `RobotBackend`:
 
 1. the goal scene's reach is checked (`check_reach`): an object or slot beyond the arm is an error;
-2. the head looks at the scene, the depth frame is perceived (a `PoseEstimator` plugin), the belief
+2. from the observe pose (torso up, arm out of the camera's view) the head looks at the centre of
+   the objects' extent, the depth frame is perceived (a `PoseEstimator` plugin), the belief
    (static parts known, movables where perceived, the held object in the gripper) is grounded into
-   facts (`perception.grounding`) and planned for (`planner`);
+   facts (`perception.grounding`) and planned for (`planner`); an estimate that grounding finds
+   impossible (an object off every support, floating, interpenetrating) or that puts an object
+   out of reach is made again afresh, once, with a larger budget — a perception failure stays one
+   (PerceptionError), it does not become an unreachable placement later;
 3. each action is refined (`execution.refine`), every trajectory re-validated densely against the
    belief and sent; a grasp that closes on nothing is backed out of and retried with the next
    candidate (at most `max_grasp_retries`);
@@ -19,7 +23,6 @@ perceive, ground again — replanning until the goal scene holds.
 
 from __future__ import annotations
 
-import enum
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -32,82 +35,13 @@ from goalscene.domain.scenefile import Fact, GoalScene
 from goalscene.domain.types import Action, ObjectRole, Plan, Pose, Scene, SceneEstimate, SceneObject
 from goalscene.execution.backend import RobotBackend
 from goalscene.execution.fetch import READY
+from goalscene.execution.records import Grounded, LoopSettings, RunResult, RunStatus, StepRecord, progress_line
 from goalscene.execution.refine import PICKS, Held, Refinement, Refiner, Segment
-from goalscene.execution.strips import expected_after
+from goalscene.execution.strips import expected_after, goal_holds, normalised
 from goalscene.execution.tracking import BeliefTracker, Perceived
 from goalscene.perception.plugin import PoseEstimator
 
-STATIC_PREDICATES = frozenset({"pose-on", "pose-in", "geom", "flat-top"})
 OBSERVE = READY[0]  # the arm raised to the robot's left, out of the head camera's view of the table
-
-
-class RunStatus(str, enum.Enum):
-    SUCCEEDED = "succeeded"
-    FAILED = "failed"
-
-
-@dataclass(frozen=True)
-class LoopSettings:
-    """The loop's limits: replans, grasp retries per action, actions in all; the task planner's
-    engine and timeout [s]; each motion query's time limit [s]."""
-
-    max_replans: int = 5
-    max_grasp_retries: int = 3
-    max_actions: int = 40
-    engine: str = "fast-downward"
-    plan_timeout: float = 60.0
-    motion_time_limit: float = 1.0
-
-
-@dataclass(frozen=True)
-class Grounded:
-    """A grounded observation: the belief (world frame), its facts, and the goal scene to plan and
-    refine with (the declared one plus any pose symbols made for perceived positions)."""
-
-    belief: Scene
-    facts: frozenset[Fact]
-    goal_scene: GoalScene
-    estimate: SceneEstimate | None = None
-    perception_time: float = 0.0  # [s]
-    warnings: tuple[str, ...] = ()
-    perception_mode: str = ""  # 'tracked' from the carried-over belief, or 'global' (afresh)
-
-
-@dataclass(frozen=True)
-class StepRecord:
-    """One executed action: its grasp rank (picks), retries, refinement and perception times [s],
-    robot time [s], and how the facts perceived after it differ from the expected ones."""
-
-    index: int
-    action: str
-    grasp_rank: int | None
-    grasp_retries: int
-    motion_time: float
-    robot_time: float
-    perception_time: float
-    perception_mode: str
-    unexpected: tuple[str, ...]  # facts perceived but not expected
-    missing: tuple[str, ...]  # facts expected but not perceived
-    replanned: bool
-
-
-@dataclass(frozen=True)
-class RunResult:
-    """The outcome of a run: status, reason and exit code (0 on success), what it did and took."""
-
-    scene: str
-    status: RunStatus
-    reason: str
-    exit_code: int
-    steps: tuple[StepRecord, ...]
-    plans: tuple[Plan, ...]
-    replans: int
-    grasp_retries: int
-    perception_time: float  # [s] all estimates
-    total_time: float  # [s] wall time of the run
-    goal_perceived: bool
-    goal_true: bool | None  # None: the backend has no true world to check
-    extra: dict = field(default_factory=dict)
 
 
 # grounding: (belief, goal scene, held object name, step folder) -> Grounded (without the timings)
@@ -116,29 +50,12 @@ Grounder = Callable[[Scene, GoalScene, str | None, Path | None], Grounded]
 TaskPlanner = Callable[[Grounded, LoopSettings, Path | None], Plan]
 
 
-def normalised(facts: frozenset[Fact], declared: frozenset[str]) -> frozenset[Fact]:
-    """`facts` without the static ones, every pose symbol not in `declared` (one made for a perceived
-    position) renamed to '*' and the facts that only say such a symbol is free dropped: two
-    groundings of the same scene compare equal whatever names they gave the perceived positions."""
-    out = set()
-    for f in facts:
-        if f.predicate in STATIC_PREDICATES:
-            continue
-        args = tuple(a if a in declared or not _is_pose_symbol(a, facts) else "*" for a in f.args)
-        if f.predicate == "free" and args == ("*",):
-            continue
-        out.add(Fact(f.predicate, args))
-    return frozenset(out)
-
-
-def _is_pose_symbol(name: str, facts: frozenset[Fact]) -> bool:
-    return any(f.predicate in ("pose-on", "pose-in", "free") and f.args[:1] == (name,) for f in facts) or any(
-        f.predicate == "pose" and f.args[1:] == (name,) for f in facts
-    )
-
-
-def goal_holds(goal: tuple[Fact, ...], facts: frozenset[Fact]) -> bool:
-    return all(g in facts for g in goal)
+def view_centre(world: Scene, names: tuple[str, ...]) -> np.ndarray:
+    """Where the head looks to see the objects `names` of `world` (3,) [m, world frame]: the centre
+    of their positions' bounding box (not their mean, which a cluster on one side pulls over and
+    so pushes a lone object on the other side out of the view)."""
+    p = np.array([world.get(n).T_world_object.translation for n in names])
+    return 0.5 * (p.min(axis=0) + p.max(axis=0))
 
 
 class Loop:
@@ -149,7 +66,8 @@ class Loop:
     given, returns the true world (a simulator's) for the final check; `out` is the run folder
     (`execution.report.RunFolder`) or None; `progress` receives one line per action;
     `after_action(step)` runs after each action, before its observation (a disturbance from outside,
-    in experiments)."""
+    in experiments); `retry_estimator` re-estimates an estimate in doubt (default `estimator`, with
+    the generator's next seed)."""
 
     def __init__(
         self,
@@ -166,6 +84,7 @@ class Loop:
         out=None,
         progress: Callable[[str], None] | None = None,
         after_action: Callable[[int], None] | None = None,
+        retry_estimator: PoseEstimator | None = None,
     ) -> None:
         self.goal_scene = goal_scene
         self.backend = backend
@@ -186,6 +105,8 @@ class Loop:
         self.tracker = BeliefTracker(
             estimator, Scene(self.static), {o.name: o.geometry for o in goal_scene.initial.objects}
         )
+        self.retry_estimator = retry_estimator or estimator
+        self._retry: BeliefTracker | None = None
 
     # --- perception and grounding -------------------------------------------------------------------
 
@@ -197,11 +118,13 @@ class Loop:
 
     def observe(self, step: int, prior: Scene | None, moved: tuple[str, ...] = ()) -> Grounded:
         """Look, perceive (tracked from `prior`, the expected world, where the view agrees, the
-        objects in `moved` refined), ground."""
+        objects in `moved` refined), ground. An estimate in doubt (`_ground`) is made again, once,
+        afresh with the larger budget of `retry_estimator`: an estimate that stays impossible is a
+        PerceptionError (exit 12) — a perception failure, not a motion failure later on — and an
+        object still off every support after step 0 an ExecutionError (the world left the model)."""
         names = tuple(n for n in self.movables if self.held is None or n != self.held.name)
         look = prior if prior is not None else self.goal_scene.initial
-        centre = np.mean([look.get(n).T_world_object.translation for n in names or self.movables], axis=0)
-        self.backend.look_at(centre)
+        self.backend.look_at(view_centre(look, names or self.movables))
         frame = self.backend.observe(self.out.model_paths(self.goal_scene) if self.out is not None else None)
         t0 = time.perf_counter()
         expected = {n: (prior or self.goal_scene.initial).get(n).T_world_object for n in names}
@@ -212,8 +135,37 @@ class Loop:
             perceived = self.tracker.estimate(frame, names, self.rng, None, expected)
         else:
             perceived = self.tracker.estimate(frame, names, self.rng, expected, moved=moved)
-        estimate = perceived.estimate
         seconds = time.perf_counter() - t0
+        g, doubt = self._ground(step, perceived, names)
+        if doubt and names:
+            self.progress(f"      re-estimating afresh with a larger budget ({doubt})")
+            t1 = time.perf_counter()
+            perceived = self._retry_tracker().estimate(frame, names, self.rng, None, expected)
+            seconds += time.perf_counter() - t1
+            g, doubt = self._ground(step, perceived, names)
+            if g is None and step > 0:  # e.g. an object fallen off every declared support
+                raise ExecutionError(f"the scene left the goal scene's model after step {step}: {doubt}")
+            if g is None or g.impossible:
+                raise PerceptionError(
+                    f"the estimate stays impossible after a re-estimate with a larger budget: {doubt}"
+                )
+        elif g is None:
+            raise ExecutionError(f"the scene left the goal scene's model after step {step}: {doubt}")
+        g = Grounded(
+            g.belief, g.facts, g.goal_scene, perceived.estimate, seconds, g.warnings, perceived.mode, g.impossible
+        )
+        if self.out is not None:
+            self.out.write_observation(step, frame, g)
+            if self.truth is not None:  # for evaluation only: the estimator never reads it
+                self.out.write_truth(step, self.truth())
+        return g
+
+    def _ground(self, step: int, perceived: Perceived, names: tuple[str, ...]) -> tuple[Grounded | None, str]:
+        """The grounded belief of `perceived` (static parts, the perceived `names`, the held object
+        in the gripper) and why it is in doubt ('' if it is not): grounding found an object off every
+        support (no Grounded then) or an impossible estimate (floating, interpenetrating), or an
+        estimate made afresh puts an object out of the arm's reach."""
+        estimate = perceived.estimate
         objects = list(self.static)
         for o in self.goal_scene.initial.objects:
             if o.name in names:
@@ -224,14 +176,27 @@ class Loop:
         step_dir = self.out.step_dir(step) if self.out is not None else None
         try:
             g = self.ground(belief, self.goal_scene, self.held.name if self.held else None, step_dir)
-        except PerceptionError as exc:  # e.g. an object fallen off every declared support
-            raise ExecutionError(f"the scene left the goal scene's model after step {step}: {exc}") from exc
-        g = Grounded(g.belief, g.facts, g.goal_scene, estimate, seconds, g.warnings, perceived.mode)
-        if self.out is not None:
-            self.out.write_observation(step, frame, g)
-            if self.truth is not None:  # for evaluation only: the estimator never reads it
-                self.out.write_truth(step, self.truth())
-        return g
+        except PerceptionError as exc:
+            return None, str(exc)
+        if g.impossible:
+            return g, "; ".join(g.impossible)
+        if perceived.mode == "global":
+            far = [n for n in names if not self._reachable(belief.get(n).T_world_object.translation)]
+            if far:
+                return g, f"{', '.join(far)} perceived out of the arm's reach"
+        return g, ""
+
+    def _reachable(self, p_world: np.ndarray) -> bool:
+        from goalscene.execution.reach import reachable
+
+        p_base = self.backend.T_world_base.inverse().apply(np.asarray(p_world, dtype=float)[None])[0]
+        return reachable(self.refiner.planner(Scene(())).kinematics, p_base, np.random.default_rng(0))
+
+    def _retry_tracker(self) -> BeliefTracker:
+        if self._retry is None:
+            geometries = {o.name: o.geometry for o in self.goal_scene.initial.objects}
+            self._retry = BeliefTracker(self.retry_estimator, Scene(self.static), geometries)
+        return self._retry
 
     def true_facts(self) -> frozenset[Fact] | None:
         if self.truth is None:
@@ -353,6 +318,7 @@ class Loop:
         from goalscene.execution.reach import check_reach
 
         check_reach(self.goal_scene, self.backend.T_world_base)
+        self.to_observe_pose(self.goal_scene.initial)  # the first view too: torso up, arm out of view
         g = self.observe(0, None)
         state.perception_time += g.perception_time
         if goal_holds(self.goal_scene.goal, g.facts):
@@ -437,17 +403,3 @@ class _RunState:
     replans: int = 0
     perception_time: float = 0.0
     goal_perceived: bool = False
-
-
-def progress_line(r: StepRecord, remaining: int) -> str:
-    """`[3] (pick fetch mug table q-mug)  grasp #1  motion 0.41 s  robot 9.8 s  perception 1.2 s  facts as expected`;
-    the grasp numbered from 1 = the best, as `goalscene grasps` prints it (`grasp_rank` is 0-based)."""
-    retried = f" ({r.grasp_retries} retried)" if r.grasp_retries else ""
-    grasp = "place" if r.grasp_rank is None else f"grasp #{r.grasp_rank + 1}{retried}"
-    diff = "facts as expected"
-    if r.unexpected or r.missing:
-        diff = "facts " + " ".join([*(f"+{f}" for f in r.unexpected), *(f"-{f}" for f in r.missing)])
-    return (
-        f"[{r.index}] {r.action:<40} {grasp:<10} motion {r.motion_time:5.2f} s  robot {r.robot_time:5.1f} s  "
-        f"perception {r.perception_time:5.2f} s ({r.perception_mode})  {diff}"
-    )

@@ -3,6 +3,9 @@ grasps, grounding and the task planner — the library function behind `goalscen
 
 from __future__ import annotations
 
+import copy
+import dataclasses
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -17,6 +20,7 @@ from goalscene.execution.sim.fetch import SimFetch
 from goalscene.perception.plugin import PoseEstimator
 
 BACKENDS = ("sim",)
+RETRY_FACTOR = 2  # a re-estimate in doubt runs this many times the particles
 
 
 def gps_grasps(T_world_base: Pose | None = None) -> GraspSource:
@@ -31,23 +35,33 @@ def gps_grasps(T_world_base: Pose | None = None) -> GraspSource:
 
 def ground_step(belief: Scene, goal_scene: GoalScene, holding: str | None, step_dir: Path | None) -> Grounded:
     """Ground `belief` (`perception.grounding.ground`), write the grounded problem to `step_dir` and
-    read it back as the goal scene to plan and refine with (its new pose symbols included)."""
-    import tempfile
-
+    read it back as the goal scene to plan and refine with (its new pose symbols included); with no
+    `step_dir`, into a new temporary folder (the planner reads the problem file later), left to the
+    caller to remove (`run_scene` grounds into its own scratch folder instead)."""
     from goalscene.perception.grounding import RobotState, ground
+    from goalscene.perception.grounding.report import WarningKind
 
     poses = {o.name: o.T_world_object for o in belief.objects if o.role is ObjectRole.MOVABLE and o.name != holding}
     grounded = ground(poses, goal_scene, RobotState(holding=holding))
     facts = frozenset(grounded.init)
     warnings = tuple(str(w) for w in grounded.warnings)
-    if step_dir is None:
-        with tempfile.TemporaryDirectory(prefix="goalscene-run-") as tmp:
-            pddl, _ = grounded.write(tmp)
-            scene = load_goal_scene(pddl)
-    else:
-        pddl, _ = grounded.write(step_dir)
-        scene = load_goal_scene(pddl)
-    return Grounded(belief, facts, scene, None, 0.0, warnings)
+    impossible = tuple(w.message for w in grounded.warnings if w.kind is WarningKind.IMPOSSIBLE)
+    folder = step_dir if step_dir is not None else Path(tempfile.mkdtemp(prefix="goalscene-step-"))
+    pddl, _ = grounded.write(folder)
+    scene = load_goal_scene(pddl)
+    return Grounded(belief, facts, scene, None, 0.0, warnings, impossible=impossible)
+
+
+def larger_budget(estimator: PoseEstimator, factor: int = RETRY_FACTOR) -> PoseEstimator:
+    """The estimator for a re-estimate in doubt: a copy of `estimator` with `factor` times its
+    particles where it has a particle budget (the particle filter's `params.particles`), else
+    `estimator` itself (the re-estimate then differs by its seed only)."""
+    params = getattr(estimator, "params", None)
+    if params is None or not dataclasses.is_dataclass(params) or not hasattr(params, "particles"):
+        return estimator
+    bigger = copy.copy(estimator)
+    bigger.params = dataclasses.replace(params, particles=factor * params.particles)  # type: ignore[attr-defined, type-var]
+    return bigger
 
 
 def plan_step(grounded: Grounded, settings: LoopSettings, step_dir: Path | None) -> Plan:
@@ -107,18 +121,30 @@ def run_scene(
         settings.motion_time_limit,
         sim.T_world_base,
     )
+    scratch = tempfile.TemporaryDirectory(prefix="goalscene-run-") if out is None else None
+
+    def ground(belief: Scene, scene: GoalScene, holding: str | None, step_dir: Path | None) -> Grounded:
+        if step_dir is None and scratch is not None:  # no run folder: each step's problem in the scratch folder
+            step_dir = Path(tempfile.mkdtemp(dir=scratch.name))
+        return ground_step(belief, scene, holding, step_dir)
+
     loop = Loop(
         goal_scene,
         sim,
         est,
         refiner,
         np.random.default_rng([seed, 3]),
-        ground=ground_step,
+        ground=ground,
         plan=plan_step,
         settings=settings,
         truth=sim.true_scene,
         out=RunFolder(out) if out is not None else None,
         progress=progress,
         after_action=None if after_action is None else (lambda step: after_action(sim, step)),
+        retry_estimator=larger_budget(est),
     )
-    return loop.run(seed)
+    try:
+        return loop.run(seed)
+    finally:
+        if scratch is not None:
+            scratch.cleanup()

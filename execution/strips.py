@@ -17,6 +17,8 @@ from goalscene.domain.types import Action
 from goalscene.planner.frontend import read_domain
 from goalscene.planner.pddl import DomainModel
 
+STATIC_PREDICATES = frozenset({"pose-on", "pose-in", "geom", "flat-top"})
+
 
 @functools.lru_cache(maxsize=8)
 def _domain(domain: Path) -> DomainModel:
@@ -37,3 +39,29 @@ def expected_after(facts: frozenset[Fact], action: Action, domain: Path) -> froz
         return {Fact(str(a.predicate), tuple(str(binding.get(x, x)) for x in a.args)) for a in atoms}
 
     return frozenset((facts - bind(op.effect.negative)) | bind(op.effect.positive))
+
+
+def normalised(facts: frozenset[Fact], declared: frozenset[str]) -> frozenset[Fact]:
+    """`facts` without the static ones, every pose symbol not in `declared` (one made for a perceived
+    position) renamed to '*' and the facts that only say such a symbol is free dropped: two
+    groundings of the same scene compare equal whatever names they gave the perceived positions."""
+    out = set()
+    for f in facts:
+        if f.predicate in STATIC_PREDICATES:
+            continue
+        args = tuple(a if a in declared or not _is_pose_symbol(a, facts) else "*" for a in f.args)
+        if f.predicate == "free" and args == ("*",):
+            continue
+        out.add(Fact(f.predicate, args))
+    return frozenset(out)
+
+
+def _is_pose_symbol(name: str, facts: frozenset[Fact]) -> bool:
+    return any(f.predicate in ("pose-on", "pose-in", "free") and f.args[:1] == (name,) for f in facts) or any(
+        f.predicate == "pose" and f.args[1:] == (name,) for f in facts
+    )
+
+
+def goal_holds(goal: tuple[Fact, ...], facts: frozenset[Fact]) -> bool:
+    """Whether every goal fact is among `facts`."""
+    return all(g in facts for g in goal)

@@ -8,8 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
+from goalscene.domain.errors import PerceptionError
 from goalscene.execution.loop import RunStatus
 from goalscene.execution.run import run_scene
+from goalscene.perception.plugin import GroundTruthEstimator
 from goalscene.problems.loop_scenes import BIN_AT, ROW, Spec, problem_text, sidecar_text
 
 
@@ -110,3 +112,30 @@ def test_demo_runs_the_loop_on_the_default_scene(tmp_path, monkeypatch, capsys):
     assert kwargs["out"] == Path("runs/demo") and (tmp_path / "runs" / "demo").is_dir()
     assert kwargs["seed"] == 3 and kwargs["settings"].max_replans == 2
     assert "report: runs/demo/report.png" in capsys.readouterr().out
+
+
+class FirstView(GroundTruthEstimator):
+    """Records, for the first frame it is given, how far [px] inside the image each object's disc of
+    radius 5 cm lies (negative: partly out of the view), then stops the run."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.margins: dict[str, float] = {}
+
+    def _estimate(self, frame, names, rng, progress):
+        K = frame.intrinsics
+        for n in names:
+            x, y, z = frame.ground_truth[n].translation
+            u, v, r = K.fx * x / z + K.cx, K.fy * y / z + K.cy, K.fx * 0.05 / z
+            self.margins[n] = min(u, K.width - u, v, K.height - v) - r
+        raise PerceptionError("seen enough")
+
+
+def test_the_first_view_sees_every_declared_object():
+    """The sprays scene's bottles stand 56 cm apart: seen from the tuck's low head, with the head at
+    the objects' mean, one was out of the view (the filter then put it onto the other)."""
+    viewer = FirstView()
+    result = run_scene("sprays", seed=0, estimator=viewer)
+    assert result.exit_code == PerceptionError.exit_code and "seen enough" in result.reason
+    assert set(viewer.margins) == {"s1", "s2", "a"}
+    assert min(viewer.margins.values()) > 10, viewer.margins

@@ -1,15 +1,17 @@
 """The loop when the world does not do what the plan expected: an object moved behind the robot's
-back (replanning), a placement that tips over (noticed), a goal out of reach (error and exit code)."""
+back (replanning), a placement that tips over (noticed), a goal out of reach (error and exit code),
+an impossible estimate (made again; a perception error if it stays impossible)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from goalscene.cli import main
-from goalscene.domain.errors import ExecutionError, MotionError
-from goalscene.domain.types import Pose
+from goalscene.domain.errors import ExecutionError, MotionError, PerceptionError
+from goalscene.domain.types import ObjectEstimate, Pose, SceneEstimate
 from goalscene.execution.loop import RunStatus
 from goalscene.execution.run import run_scene
+from goalscene.perception.plugin import GroundTruthEstimator
 from goalscene.problems.loop_scenes import ROW, TOP, Spec
 from tests.test_loop import run, write_spec
 
@@ -71,3 +73,55 @@ def test_a_goal_out_of_reach_fails_first_with_its_exit_code(tmp_path):
     assert code == 13
     assert (tmp_path / "cli" / "run.json").is_file()
     assert np.isfinite(result.total_time)
+
+
+class FloatingFirst(GroundTruthEstimator):
+    """Ground truth, except that the first `bad` estimates put object `lifted` 12 cm above where it
+    is (an estimate no physical scene has: it floats)."""
+
+    def __init__(self, lifted: str, bad: int) -> None:
+        super().__init__()
+        self.lifted, self.bad, self.calls = lifted, bad, 0
+
+    def _estimate(self, frame, names, rng, progress):
+        est = super()._estimate(frame, names, rng, progress)
+        self.calls += 1
+        if self.calls > self.bad:
+            return est
+        up = Pose.from_xyz_rpy([0.0, 0.0, 0.12])
+        objs = tuple(
+            ObjectEstimate(
+                o.name, est.T_world_camera.inverse() @ up @ o.T_world_object, up @ o.T_world_object, 0.0, 0.0
+            )
+            if o.name == self.lifted
+            else o
+            for o in est.objects
+        )
+        return SceneEstimate(objs, est.T_world_camera, est.score, est.trace, est.estimator)
+
+
+def two_blocks(tmp_path) -> str:
+    spec = Spec(
+        "pp",
+        "pick and place",
+        {"a": ("block", "q1"), "b": ("block", "q2")},
+        {k: ROW[k] for k in ("q1", "q2", "q3")},
+        ["(pose a q3)"],
+    )
+    return write_spec(spec, tmp_path)
+
+
+def test_an_impossible_first_estimate_is_made_again_before_anything_is_planned(tmp_path):
+    lines: list[str] = []
+    estimator = FloatingFirst("a", bad=1)
+    result = run_scene(two_blocks(tmp_path), seed=1, estimator=estimator, progress=lines.append)
+    assert result.status is RunStatus.SUCCEEDED, result.reason
+    assert estimator.calls == 2 and result.replans == 0
+    assert any("re-estimating afresh" in line and "a floats" in line for line in lines), lines
+
+
+def test_an_estimate_that_stays_impossible_is_a_perception_error(tmp_path):
+    result = run_scene(two_blocks(tmp_path), seed=1, estimator=FloatingFirst("a", bad=2))
+    assert result.status is RunStatus.FAILED and not result.steps
+    assert result.exit_code == PerceptionError.exit_code == 12, result.reason
+    assert "stays impossible after a re-estimate" in result.reason and "a floats" in result.reason
