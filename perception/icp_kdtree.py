@@ -15,7 +15,9 @@ any object of its scene within the iteration's distance); only the search is arr
   scene is searched once per call (its samples and the observed points stay put), not once per
   iteration: the multi-start's and the moves' fits move one object against placed ones.
 
-The nearest over all objects is the nearest of the per-object answers. `icp_reference` is the
+The nearest over all objects is the nearest of the per-object answers. Scenes whose objects all
+move (the refinement's and the moves' joint ICP) gain nothing from that and are searched as before:
+one KD-tree of the scene's camera-facing samples per scene and iteration. `icp_reference` is the
 definition this backend is tested against (tests/test_icp_kdtree.py)."""
 
 from __future__ import annotations
@@ -61,9 +63,18 @@ class KDTreeICP:
 
     def __call__(self, T: np.ndarray, n_it: int, max_distance: float, mov: np.ndarray) -> np.ndarray:
         """T (B, K, 4, 4) T_camera_object refined in place and returned; mov (B, K) bool: which
-        objects of each scene move. Per iteration: one query per movable object for all scenes,
-        then the normal equations of all (scene, object) pairs by one segmented sum and one
-        batched solve."""
+        objects of each scene move. Scenes whose objects all move go to `_per_scene` (one tree of
+        their facing samples per scene and iteration: one query per observed point), the others
+        to `_per_object` (the objects that stay are searched once)."""
+        full = mov.all(axis=1)
+        for rows, run in ((np.flatnonzero(full), self._per_scene), (np.flatnonzero(~full), self._per_object)):
+            if rows.size:
+                T[rows] = run(T[rows], n_it, max_distance, mov[rows])
+        return T
+
+    def _per_object(self, T: np.ndarray, n_it: int, max_distance: float, mov: np.ndarray) -> np.ndarray:
+        """T refined (see `__call__`): per iteration one query per movable object for all scenes,
+        then the normal equations of all (scene, object) pairs by `_step`."""
         pb, pi = self._kept_pairs(T, max_distance, mov)
         if len(pb) == 0:
             return T
@@ -72,6 +83,37 @@ class KDTreeICP:
             d, owner, j = self._nearest_all(T, pb, pi, float(dmax), mov, start=still)
             ok = (d < dmax) & mov[pb, np.maximum(owner, 0)]
             self._step(T, pb[ok], pi[ok], owner[ok], j[ok], mov)
+        return T
+
+    def _per_scene(self, T: np.ndarray, n_it: int, max_distance: float, mov: np.ndarray) -> np.ndarray:
+        """T refined (see `__call__`; every object movable): per scene and iteration, a KD-tree of
+        the camera-frame samples that face the camera, queried by the scene's kept points."""
+        from scipy.spatial import cKDTree
+
+        pb, pi = self._kept_pairs(T, max_distance, mov)
+        owner = np.repeat(np.arange(T.shape[1]), [len(p) for p in self.points])
+        local = np.arange(len(owner)) - self._start[owner]
+        scenes = np.unique(pb)
+        kept = np.split(pi, np.searchsorted(pb, scenes[1:]))
+        X = np.empty((len(scenes), len(owner), 3))  # camera frame
+        facing = np.empty((len(scenes), len(owner)), dtype=bool)
+        for dmax in schedule(n_it, max_distance):
+            for k, (p, n) in enumerate(zip(self.points, self.normals)):
+                RT = np.swapaxes(T[scenes, k, :3, :3], 1, 2)
+                sl = slice(self._start[k], self._start[k] + len(p))
+                X[:, sl] = p @ RT + T[scenes, k, None, :3, 3]
+                facing[:, sl] = np.einsum("bsi,bsi->bs", n @ RT, X[:, sl]) < 0
+            lb, lo, ls = [], [], []
+            for i, (b, obs_b) in enumerate(zip(scenes.tolist(), kept)):
+                vs = np.flatnonzero(facing[i])
+                if vs.size == 0:
+                    continue
+                d, j = cKDTree(X[i, vs]).query(self.observed[obs_b], k=1, distance_upper_bound=dmax)
+                ok = np.isfinite(d)
+                lb.append(np.full(int(ok.sum()), b)), lo.append(obs_b[ok]), ls.append(vs[j[ok]])
+            if lb:
+                sb, so, ss = np.concatenate(lb), np.concatenate(lo), np.concatenate(ls)
+                self._step(T, sb, so, owner[ss], local[ss], mov)
         return T
 
     def _kept_pairs(self, T: np.ndarray, max_distance: float, mov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
