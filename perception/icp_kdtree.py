@@ -110,7 +110,9 @@ class KDTreeICP:
                     continue
                 d, j = cKDTree(X[i, vs]).query(self.observed[obs_b], k=1, distance_upper_bound=dmax)
                 ok = np.isfinite(d)
-                lb.append(np.full(int(ok.sum()), b)), lo.append(obs_b[ok]), ls.append(vs[j[ok]])
+                lb.append(np.full(int(ok.sum()), b))
+                lo.append(obs_b[ok])
+                ls.append(vs[j[ok]])
             if lb:
                 sb, so, ss = np.concatenate(lb), np.concatenate(lo), np.concatenate(ls)
                 self._step(T, sb, so, owner[ss], local[ss], mov)
