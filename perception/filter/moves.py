@@ -24,7 +24,7 @@ if TYPE_CHECKING:
 
 class Step(NamedTuple):
     """One step of a global move: candidate scenes (M, K, 4, 4) re-placing object `k`; `fit`: ICP
-    the 3 best of them (object k only) before choosing; `unpark`: the objects to bring back from
+    the `params.move_fits` best of them (object k only) before choosing; `unpark`: the objects to bring back from
     parking in the chosen scene."""
 
     candidates: np.ndarray
@@ -72,14 +72,15 @@ def try_moves(
 
 
 def best_of_steps(pf: ParticleFilter, steps: Sequence[Step]) -> list[np.ndarray]:
-    """Per `Step`: its best candidate scene, or with `fit` the best of its 3 best after ICP of
-    object k (10 iterations); its `unpark` objects brought back from parking. One scoring call
-    for all candidates, one ICP call and one scoring call for all fits."""
+    """Per `Step`: its best candidate scene, or with `fit` the best of its `params.move_fits` best
+    after ICP of object k (10 iterations); its `unpark` objects brought back from parking. One
+    scoring call for all candidates, one ICP call and one scoring call for all fits."""
     parts = spans([len(st.candidates) for st in steps])
     cand = np.concatenate([st.candidates for st in steps])
     sc = pf.score(cand, parts)
+    n_fit = pf.params.move_fits
     picks = [
-        part.start + (np.argsort(-sc[part])[:3] if st.fit else np.array([np.argmax(sc[part])]))
+        part.start + (np.argsort(-sc[part])[:n_fit] if st.fit else np.array([np.argmax(sc[part])]))
         for part, st in zip(parts, steps)
     ]
     out = [cand[p[0]].copy() for p in picks]

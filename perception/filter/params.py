@@ -75,7 +75,13 @@ class FilterParams:
     batch is split; at least `particles`);
     budget: the time budget of an estimate [s] (None: none), at most `budget.MAX_BUDGET`: the
     stages stop at their next check once it is spent and the best whole-scene hypothesis so far is
-    the estimate (`perception.filter.budget`; the estimator counts its set-up in it).
+    the estimate (`perception.filter.budget`; the estimator counts its set-up in it);
+    start_yaws: turns about the plane normal of each box face down in the multi-start's canonical
+    poses (`Proposals.canonical`; its ICP fits are most of a CPU's seconds);
+    move_fits: candidates of a global move's step ICP-fitted before the best is chosen.
+
+    The class defaults are a GPU's full budget; `for_device` gives the estimator's defaults, which
+    follow the device.
     """
 
     particles: int = 625
@@ -108,12 +114,42 @@ class FilterParams:
     icp_max_distance: float = 0.02
     score_batch: int = 2048
     budget: float | None = None
+    start_yaws: int = 2
+    move_fits: int = 3
 
     def __post_init__(self) -> None:
         if self.particles < 2 or self.iterations < 1:
             raise ValueError(f"need at least 2 particles and 1 iteration, got {self.particles}, {self.iterations}")
         if self.resolution is not None and not 0 < self.resolution <= 1:
             raise ValueError(f"resolution must be in (0, 1], got {self.resolution}")
+        if self.start_yaws < 1 or self.move_fits < 1:
+            raise ValueError(f"start_yaws and move_fits must be >= 1, got {self.start_yaws}, {self.move_fits}")
         from goalscene.perception.filter.budget import check_budget
 
         check_budget(self.budget)
+
+    @classmethod
+    def for_device(cls, device: str, **options) -> FilterParams:
+        """The defaults for `device` ("cpu" or "cuda[:N]": `DEVICE_DEFAULTS`), then `options`
+        (FilterParams fields; None values ignored)."""
+        kind = "cuda" if str(device).startswith("cuda") else "cpu"
+        return cls(**{**DEVICE_DEFAULTS[kind], **{k: v for k, v in options.items() if v is not None}})
+
+
+# The estimator's defaults per device kind (FilterParams.for_device); bench/NOTES.md, issue 16 §3.
+# cuda: 100 particles x 60 iterations, the GPU's best measured budget (the synthetic scenes: 83/83
+# objects < 1 cm at a 0.71 s median on an H200, against 72/83 at the class's 625 x 400).
+# cpu: a first estimate of 4 objects within ~60 s on a shared 2-core machine: fewer particles,
+# iterations and beam partial scenes, one yaw per face in the multi-start's fits, two fits per
+# move step, 20 iterations of the refining ICP.
+DEVICE_DEFAULTS: dict[str, dict[str, object]] = {
+    "cuda": {"particles": 100, "iterations": 60},
+    "cpu": {
+        "particles": 40,
+        "iterations": 30,
+        "beam": 3,
+        "start_yaws": 1,
+        "move_fits": 2,
+        "icp_iterations": 20,
+    },
+}

@@ -127,13 +127,14 @@ class Proposals:
             pos[rest] = pos[rest] - (h + low)[:, None] * nrm
         return _poses(R, pos)
 
-    def canonical(self, k: int, cells: np.ndarray, yaws: int = 2) -> np.ndarray:
+    def canonical(self, k: int, cells: np.ndarray, yaws: int | None = None) -> np.ndarray:
         """Poses (n, 4, 4) of object k over the observed `cells` (m, 3) [m]: each box face down at
-        `yaws` turns about the plane normal (a random offset), centred behind the cells' centroid
+        `yaws` turns (default `params.start_yaws`) about the plane normal (a random offset), centred behind the cells' centroid
         (half the radius along the viewing ray) and resting on the plane (6 * yaws poses), plus,
         for each orientation in which the cells rise higher than the object does, one with its top
         at the cells' top (on whatever lies under it: the upper or the lower object of a stack)."""
         prior, nrm = self.priors[k], self.plane.normal
+        yaws = self.params.start_yaws if yaws is None else int(yaws)
         c = cells.mean(axis=0)
         centre = c + c / np.linalg.norm(c) * 0.5 * prior.radius
         top = float(self.plane.height(cells).max())

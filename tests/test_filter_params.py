@@ -1,0 +1,79 @@
+"""Device-dependent filter defaults (FilterParams.for_device) and the budget knobs they set: the
+multi-start's yaws per face (Proposals.canonical) and the fits per move step (moves.best_of_steps)."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from goalscene.domain.types import CameraIntrinsics, Pose
+from goalscene.perception.filter import ParticleFilterEstimator, moves
+from goalscene.perception.filter.foreground import Foreground
+from goalscene.perception.filter.params import DEVICE_DEFAULTS, FilterParams
+from goalscene.perception.filter.proposals import Proposals
+from goalscene.perception.filter.shapes import ShapePrior
+from goalscene.perception.support import SupportPlane
+
+
+def test_defaults_follow_the_device():
+    cpu, gpu = FilterParams.for_device("cpu"), FilterParams.for_device("cuda:1")
+    assert (gpu.particles, gpu.iterations) == (100, 60)
+    for key, value in DEVICE_DEFAULTS["cpu"].items():
+        assert getattr(cpu, key) == value
+    assert cpu.particles * cpu.iterations < gpu.particles * gpu.iterations
+    assert FilterParams.for_device("cuda").beam == FilterParams().beam  # unset fields: the class's
+
+
+def test_options_override_the_device_defaults_and_none_is_ignored():
+    p = FilterParams.for_device("cpu", particles=12, iterations=None, start_yaws=3)
+    assert (p.particles, p.iterations, p.start_yaws) == (12, DEVICE_DEFAULTS["cpu"]["iterations"], 3)
+    with pytest.raises(ValueError, match="start_yaws"):
+        FilterParams.for_device("cpu", start_yaws=0)
+
+
+def test_the_estimator_takes_its_devices_defaults():
+    est = ParticleFilterEstimator(device="cpu", particles=10)
+    assert est.params == FilterParams.for_device("cpu", particles=10)
+    assert est.params.beam == DEVICE_DEFAULTS["cpu"]["beam"]
+
+
+def _proposals(params: FilterParams) -> Proposals:
+    box = trimesh.creation.box(extents=(0.06, 0.04, 0.10))
+    prior = ShapePrior.of(box, "cpu")
+    plane = SupportPlane(np.array([0.0, -1.0, 0.0]), 0.1, 1.0, Pose(np.eye(4)))  # y = 0.1 m below the camera
+    cells = np.array([[0.0, 0.05, 0.7], [0.01, 0.06, 0.7], [0.0, 0.07, 0.71]])
+    fg = Foreground(points=cells, cells=cells, labels=np.zeros(len(cells), dtype=int), centres=cells[:1])
+    K = CameraIntrinsics(500.0, 500.0, 320.0, 240.0, 640, 480)
+    return Proposals(params, [prior], plane, K, fg, np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("yaws", [1, 2, 3])
+def test_canonical_poses_per_yaw(yaws):
+    """Each box face down at `start_yaws` turns: 6 * yaws poses over low cells (none stacked)."""
+    prop = _proposals(FilterParams(start_yaws=yaws))
+    T = prop.canonical(0, prop.foreground.cells)
+    assert T.shape == (6 * yaws, 4, 4)
+    assert prop.canonical(0, prop.foreground.cells, yaws=2).shape == (12, 4, 4)  # an explicit count wins
+
+
+class _FakeFilter:
+    """What best_of_steps uses of a ParticleFilter: params, priors, score and icp (recorded)."""
+
+    def __init__(self, params: FilterParams) -> None:
+        self.params, self.priors, self.fitted = params, [None, None], []
+
+    def score(self, T, parts=None):
+        return -np.abs(T[:, 0, 0, 3])  # the nearer object 0 is to x = 0, the better
+
+    def icp(self, T, iterations=None, movable=None):
+        self.fitted.append(len(T))
+        return T
+
+
+@pytest.mark.parametrize("fits", [1, 2, 3])
+def test_a_move_step_fits_its_move_fits_best(fits):
+    pf = _FakeFilter(FilterParams(move_fits=fits))
+    cand = np.tile(np.eye(4), (10, 2, 1, 1))
+    cand[:, 0, 0, 3] = np.linspace(0.5, -0.4, 10)
+    out = moves.best_of_steps(pf, [moves.Step(cand, 0, True), moves.Step(cand, 1, False)])
+    assert pf.fitted == [fits]  # one ICP call for the fitted step's `fits` best
+    assert out[0][0, 0, 3] == out[1][0, 0, 3] == pytest.approx(-0.0)
