@@ -38,7 +38,7 @@ class ParticleFilterEstimator(PoseEstimator):
             from goalscene.domain.errors import UnknownChoiceError, choices_message
 
             raise UnknownChoiceError(choices_message("particle-filter option", sorted(unknown)[0], sorted(fields)))
-        self.params = FilterParams(**{k: v for k, v in options.items() if v is not None})
+        self.params = FilterParams.for_device(device, **options)  # the defaults follow the device
         self.device = device
         self.scorer = scorer
         self.last_result: FilterResult | None = None
