@@ -8,12 +8,13 @@ import sys
 import tempfile
 from pathlib import Path
 
-from goalscene.perception.cmd_options import check_device, data_notes, estimator_from_args, run_estimator
+from goalscene.perception.cmd_options import budget_cut, check_device, data_notes, estimator_from_args, run_estimator
 from goalscene.perception.frames import atomic_write
 
 
 def evaluate(frames: list, est, *, objects=None, seed: int = 0, quiet: bool = True) -> list[dict]:
-    """Rows (frame, object, add, add_s, ok, seconds) of `est` on (label, Frame) pairs."""
+    """Rows (frame, object, add, add_s, ok, seconds, cut) of `est` on (label, Frame) pairs; `cut`: the
+    stage a time budget cut ("": none)."""
     import time
 
     from goalscene.domain.errors import UnknownObjectError, choices_message
@@ -30,7 +31,7 @@ def evaluate(frames: list, est, *, objects=None, seed: int = 0, quiet: bool = Tr
         estimate = run_estimator(est, frame, names, seed, quiet, label)
         dt = time.perf_counter() - t
         for r in pose_errors(estimate, frame, load_meshes(frame, names)):
-            rows.append({"frame": label, **r, "seconds": dt})
+            rows.append({"frame": label, **r, "seconds": dt, "cut": budget_cut(est)})
     return rows
 
 
@@ -68,6 +69,9 @@ def format_table(rows: list[dict]) -> str:
     if rows:
         ok = sum(r["ok"] for r in rows)
         lines.append(f"ADD-S < 1 cm: {ok}/{len(rows)} objects ({100.0 * ok / len(rows):.0f} %)")
+        cut = sorted({r["frame"] for r in rows if r.get("cut")})
+        if cut:
+            lines.append(f"cut by the time budget: {len(cut)} of {len({r['frame'] for r in rows})} frames")
     return "\n".join(lines)
 
 
@@ -77,7 +81,7 @@ def write_csv(path: Path, rows: list[dict]) -> None:
     def w(p: Path) -> None:
         with p.open("w", newline="") as fh:
             wr = csv.DictWriter(
-                fh, fieldnames=["frame", "object", "add", "add_s", "ok", "seconds"], extrasaction="ignore"
+                fh, fieldnames=["frame", "object", "add", "add_s", "ok", "seconds", "cut"], extrasaction="ignore"
             )
             wr.writeheader()
             wr.writerows(rows)

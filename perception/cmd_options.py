@@ -56,9 +56,21 @@ def _resolution(text: str) -> float:
     return v
 
 
+def _budget(text: str) -> float:
+    from goalscene.perception.filter.budget import MAX_BUDGET
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not 0 < v <= MAX_BUDGET:  # nan and inf fail here too
+        raise argparse.ArgumentTypeError(f"must be a number of seconds in (0, {MAX_BUDGET:.0f}], got {text}")
+    return v
+
+
 def add_estimator_options(p: argparse.ArgumentParser) -> None:
-    """--estimator, --device, --particles, --iterations, --resolution, --seed, --quiet; every budget
-    is checked here, so a nonsensical one is a one-line usage error (exit 2)."""
+    """--estimator, --device, --particles, --iterations, --resolution, --budget, --seed, --quiet;
+    every budget is checked here, so a nonsensical one is a one-line usage error (exit 2)."""
     p.add_argument(
         "--estimator", default="particle-filter", help="perception plugin (entry point group goalscene.perception)"
     )
@@ -79,6 +91,15 @@ def add_estimator_options(p: argparse.ArgumentParser) -> None:
         "1/4 for a 570 px PrimeSense)",
     )
     p.add_argument(
+        "--budget",
+        type=_budget,
+        default=None,
+        metavar="SECONDS",
+        help="time budget of each estimate [s], set-up included, at most 86400 (default: none): an anytime "
+        "estimate, the best whole-scene hypothesis found when it is spent (the filter stops at its next "
+        "check); exit 16 if it is spent before every object has been placed once",
+    )
+    p.add_argument(
         "--seed",
         type=non_negative_int,
         default=0,
@@ -95,10 +116,18 @@ def estimator_from_args(args):
 
     check_device(args.device)
     configure_warp(args.quiet)
-    opts = {"particles": args.particles, "iterations": args.iterations, "resolution": args.resolution}
+    budget = getattr(args, "budget", None)
+    opts = {"particles": args.particles, "iterations": args.iterations, "resolution": args.resolution, "budget": budget}
     if args.estimator == "particle-filter":
         return load_estimator(args.estimator, device=args.device, **{k: v for k, v in opts.items() if v is not None})
+    if budget is not None:
+        print(f"goalscene: note: --budget is the particle filter's; {args.estimator} ignores it", file=sys.stderr)
     return load_estimator(args.estimator, device=args.device)
+
+
+def budget_cut(est) -> str:
+    """The stage the time budget cut in `est`'s last estimate ("" if none, or not a filter's)."""
+    return str(getattr(getattr(est, "last_result", None), "cut", "") or "")
 
 
 class _StderrLogger:

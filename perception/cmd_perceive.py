@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from goalscene.perception.cmd_options import check_device, data_notes, estimator_from_args, run_estimator
+from goalscene.perception.cmd_options import budget_cut, check_device, data_notes, estimator_from_args, run_estimator
 from goalscene.perception.frames import atomic_write
 
 PERCEIVE_EPILOG = (
@@ -133,7 +133,11 @@ def cmd_perceive(args) -> int:
         frame = load_frame(args.frame)
     est = estimator_from_args(args)
     estimate = run_estimator(est, frame, args.objects, args.seed, args.quiet)
-    atomic_write(args.out, lambda p: p.write_text(json.dumps(estimate_to_dict(estimate), indent=2)))
+    record = estimate_to_dict(estimate)
+    cut = budget_cut(est)
+    if args.budget is not None:  # the estimate says whether the budget cut it, and where
+        record["budget"] = {"seconds": args.budget, "cut": cut}
+    atomic_write(args.out, lambda p: p.write_text(json.dumps(record, indent=2)))
     png = args.out.with_suffix(".png")
     try:
         observed, rendered, k, plane = render_estimate(frame, estimate, load_meshes(frame, args.objects))
@@ -141,6 +145,8 @@ def cmd_perceive(args) -> int:
     except ImportError as exc:  # no renderer here: the estimate itself is written
         print(f"goalscene: note: no depth comparison image ({exc})", file=sys.stderr)
     print(f"{args.out}: {len(estimate.objects)} objects, score {estimate.score:.1f}")
+    if cut:
+        print(f"  cut by the {args.budget:g} s budget in the {cut} stage: the best whole-scene hypothesis by then")
     for o in estimate.objects:
         t = o.T_camera_object.translation
         print(f"  {o.name:24s} camera xyz [m] {t[0]: .4f} {t[1]: .4f} {t[2]: .4f}")

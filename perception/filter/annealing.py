@@ -12,10 +12,10 @@ import numpy as np
 
 from goalscene.domain.rotations import exp_so3
 from goalscene.perception.filter.params import Hypothesis
-from goalscene.perception.plugin import Progress
 from goalscene.perception.resampling import normalized_weights, systematic_resample
 
 if TYPE_CHECKING:
+    from goalscene.perception.filter.budget import WorkMeter
     from goalscene.perception.filter.filter import ParticleFilter
 
 
@@ -89,21 +89,25 @@ def anneal(
     weights: Sequence[np.ndarray | None] | None = None,
     swaps: bool = False,
     trace: list[float],
-    progress: Progress | None = None,
+    meter: WorkMeter | None = None,
+    stage: str = "",
 ) -> tuple[np.ndarray, np.ndarray, list[Hypothesis]]:
     """`schedule.n_iter` filter iterations over particles T (P, K, 4, 4) with scores lw (P,), each
     diffusing one of `objects` in turn (and, with `swaps`, exchanging its position with another's
     at the reseed rate). The particles form len(bests) contiguous populations (`groups`), each
     resampled on its own, keeping its best scene (elitism), and reseeding from the proposal with
     its own `weights` (None: uniform): the hypotheses of a beam search evolve side by side in one
-    batch. Appends each iteration's best score to `trace`. Returns the particles, their scores and
-    the populations' bests."""
+    batch. Appends each iteration's best score to `trace` and reports it to `meter` (as `stage`);
+    stops early, before an iteration, once the meter's deadline has passed (the caller sees
+    `meter.expired()`). Returns the particles, their scores and the populations' bests."""
     p, rng = pf.params, pf.rng
     P = len(T)
     parts = groups(P, len(bests))
     bests = list(bests)
     weights = [None] * len(bests) if weights is None else weights
     for it in range(schedule.n_iter):
+        if meter is not None and meter.expired():
+            break
         a = schedule.at(it)
         k = objects[it % len(objects)]
         Tn = _diffuse(pf, T, k, a, parts, weights)
@@ -126,8 +130,8 @@ def anneal(
             idx[sl] = sl.start + systematic_resample(w, rng)
         T, lw = Tn[idx], lwn[idx]
         trace.append(max(b.score for b in bests))
-        if progress is not None:
-            progress(len(trace), p.iterations, trace[-1])
+        if meter is not None:
+            meter.done("iteration", trace[-1], stage)
     return T, lw, bests
 
 

@@ -23,11 +23,23 @@ Clock = Callable[[], float]
 MAX_BUDGET = 86400.0
 """The largest budget [s] (a day, as the planner's `--timeout`): beyond it (or inf) is an error."""
 
-# The prior cost of one piece of each kind of work, in filter iterations (measured on the CPU; each
-# kind's own measured seconds replace it once a piece of that kind has run, see `WorkMeter.rate`).
-PRIOR_UNITS = {"iteration": 1.0, "multistart": 30.0, "inject": 5.0, "moves": 30.0, "moves-last": 45.0, "refine": 5.0}
-# Where a kind has not run yet, the kind whose measured rate (seconds per prior unit) stands in for it.
-LIKE = {"moves-last": "moves", "moves": "multistart", "inject": "multistart", "refine": "multistart"}
+# The prior cost of one piece of each kind of work, in filter iterations (roughly as on the CPU; a
+# plan may scale them, e.g. by the number of objects; each kind's own measured seconds replace it
+# once a piece of that kind has run, see `WorkMeter.rate`). The global moves' kinds: "swaps",
+# "exchange", "replace" (leave-one-out) and "replace-pairs" (leave-two-out).
+PRIOR_UNITS = {
+    "iteration": 1.0,
+    "multistart": 30.0,
+    "inject": 5.0,
+    "swaps": 10.0,
+    "exchange": 20.0,
+    "replace": 30.0,
+    "replace-pairs": 60.0,
+    "refine": 5.0,
+}
+# Where a kind has not run yet, the kind whose measured rate (seconds per prior unit) stands in for
+# it: ICP and multi-start work is like a multi-start.
+LIKE = {k: "multistart" for k in ("inject", "swaps", "exchange", "replace", "replace-pairs", "refine")}
 
 
 def check_budget(seconds: float | None) -> None:
@@ -66,7 +78,8 @@ class Deadline:
 class WorkMeter:
     """A run's progress in iteration-equivalents over every stage, reported to `progress`.
 
-    `plan` counts the pieces of work of each kind the run will do (`PRIOR_UNITS`' kinds). Each
+    `plan` counts the pieces of work of each kind the run will do (`PRIOR_UNITS`' kinds; `priors`
+    replaces some of their prior units). Each
     `done(kind)` closes a piece: its seconds are the clock's since the previous piece closed (so
     host work between device calls is counted too). The remaining work is costed at each kind's
     measured seconds per piece, or, before one has run, at its prior units times the measured rate
@@ -81,8 +94,10 @@ class WorkMeter:
         plan: Mapping[str, int],
         deadline: Deadline | None = None,
         clock: Clock | None = None,
+        priors: Mapping[str, float] | None = None,
     ) -> None:
         self.progress = progress
+        self.priors = {**PRIOR_UNITS, **(priors or {})}
         self.deadline = deadline if deadline is not None else Deadline(None)
         self.clock = clock if clock is not None else self.deadline.clock
         self.remaining = Counter({k: int(n) for k, n in plan.items() if n > 0})
@@ -91,10 +106,18 @@ class WorkMeter:
         self.last = self.clock()
         self.reported = (0, 1)
         self.finished = False
+        self.cut = ""  # the stage the deadline stopped ("": none)
 
     def expired(self) -> bool:
         """Whether the deadline has passed (the stages stop at their next check)."""
         return self.deadline.expired()
+
+    def out_of_time(self, stage: str) -> bool:
+        """`expired()`; the first stage that finds it so is recorded as `cut`."""
+        if not self.expired():
+            return False
+        self.cut = self.cut or stage
+        return True
 
     def rate(self, kind: str) -> float | None:
         """Measured seconds per prior unit of `kind` (or of a like kind), None if nothing ran yet."""
@@ -103,13 +126,9 @@ class WorkMeter:
             chain.append(LIKE[chain[-1]])
         for k in chain:
             if self.count[k]:
-                return self.spent[k] / (self.count[k] * PRIOR_UNITS[k])
-        units = sum(self.count[k] * PRIOR_UNITS[k] for k in self.count)
+                return self.spent[k] / (self.count[k] * self.priors[k])
+        units = sum(self.count[k] * self.priors[k] for k in self.count)
         return sum(self.spent.values()) / units if units > 0 else None
-
-    def drop(self, kind: str) -> None:
-        """The planned pieces of `kind` that will not run (a stage cut by the budget, or skipped)."""
-        self.remaining.pop(kind, None)
 
     def done(self, kind: str, score: float, stage: str) -> None:
         """Close one piece of `kind` (in `stage`, best score so far `score`) and report."""
@@ -127,7 +146,7 @@ class WorkMeter:
         left = 0.0
         for k, n in self.remaining.items():
             r = self.rate(k)
-            left += n * PRIOR_UNITS[k] * (r if r is not None else 0.0)
+            left += n * self.priors[k] * (r if r is not None else 0.0)
         return spent, left
 
     def _report(self, score: float, stage: str) -> None:
@@ -136,8 +155,8 @@ class WorkMeter:
         spent, left = self.predicted()
         it = self.rate("iteration")
         if it is None or it <= 0:  # nothing timed yet (a fake clock, or no iteration): prior units
-            units = sum(self.count[k] * PRIOR_UNITS[k] for k in self.count)
-            total_f = units + sum(n * PRIOR_UNITS[k] for k, n in self.remaining.items())
+            units = sum(self.count[k] * self.priors[k] for k in self.count)
+            total_f = units + sum(n * self.priors[k] for k, n in self.remaining.items())
             share = units / total_f if total_f > 0 else 0.0
         else:
             total_f = (spent + left) / it

@@ -7,6 +7,7 @@ import numpy as np
 from goalscene.domain.errors import PerceptionError
 from goalscene.domain.rotations import rotation_angle
 from goalscene.domain.types import ObjectEstimate, Pose, SceneEstimate
+from goalscene.perception.filter.budget import Clock, Deadline
 from goalscene.perception.filter.filter import FilterResult, ParticleFilter
 from goalscene.perception.filter.params import FilterParams, Scorer
 from goalscene.perception.plugin import PoseEstimator
@@ -25,13 +26,16 @@ def spread(particles: np.ndarray, weights: np.ndarray, T_best: np.ndarray) -> tu
 
 class ParticleFilterEstimator(PoseEstimator):
     """The default perception plugin: the scene particle filter (options: FilterParams fields,
-    `device`, and `scorer` for a custom scoring callable). After an estimate, `last_result` holds
+    `device`, `scorer` for a custom scoring callable, and `clock` for the time budget's seconds,
+    counted from the start of each estimate, set-up included). After an estimate, `last_result` holds
     the filter's `FilterResult` and `last_filter` the filter itself. The known static parts passed
     to `estimate(..., static=...)` are drawn into every hypothesis (`ParticleFilter`'s `static`)."""
 
     name = "particle-filter"
 
-    def __init__(self, *, device: str = "cpu", scorer: Scorer | None = None, **options) -> None:
+    def __init__(
+        self, *, device: str = "cpu", scorer: Scorer | None = None, clock: Clock | None = None, **options
+    ) -> None:
         fields = set(FilterParams.__dataclass_fields__)
         unknown = set(options) - fields
         if unknown:
@@ -41,6 +45,7 @@ class ParticleFilterEstimator(PoseEstimator):
         self.params = FilterParams.for_device(device, **options)  # the defaults follow the device
         self.device = device
         self.scorer = scorer
+        self.clock = clock
         self.last_result: FilterResult | None = None
         self.last_filter: ParticleFilter | None = None
 
@@ -50,11 +55,12 @@ class ParticleFilterEstimator(PoseEstimator):
     def _estimate(self, frame, names, rng, progress, static=None):
         from goalscene.perception.frames import load_meshes
 
+        deadline = Deadline(self.params.budget, self.clock) if self.clock else Deadline(self.params.budget)
         meshes = load_meshes(frame, names)
         pf = ParticleFilter(
             meshes, names, frame, rng, self.params, scorer=self.scorer, device=self.device, static=static
         )
-        res = pf.run(progress)
+        res = pf.run(progress, deadline=deadline)
         if not np.isfinite(res.score):
             raise PerceptionError("the particle filter found no feasible scene")
         self.last_result = res

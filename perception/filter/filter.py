@@ -15,6 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from goalscene.domain.errors import PerceptionBudgetError
 from goalscene.domain.types import Scene
 from goalscene.perception.filter import moves
 from goalscene.perception.filter.annealing import (
@@ -26,6 +27,7 @@ from goalscene.perception.filter.annealing import (
     object_rows,
     spans,
 )
+from goalscene.perception.filter.budget import Deadline, WorkMeter
 from goalscene.perception.filter.constraints import ConstraintKernel, constrain, table_tolerance, violation_reference
 from goalscene.perception.filter.foreground import explain_away, find_foreground, start_points
 from goalscene.perception.filter.params import PARK, FilterParams, Hypothesis, Scorer, parked
@@ -44,7 +46,9 @@ class FilterResult:
     """The best scene (K, 4, 4) T_camera_object, its log-likelihood, the particle set and trace;
     `seconds` of the run and, per stage ("setup": the filter's construction, "search": the
     per-object beam search, "joint": the joint filter's iterations, "moves": the global moves,
-    "refine": the final ICP), its seconds in `stages`."""
+    "refine": the final ICP), its seconds in `stages`; `cut`: the stage the time budget stopped
+    ("search", "joint", "moves", "refine": that stage and those after it cut short or skipped; "":
+    every stage ran to its end)."""
 
     T_camera_objects: np.ndarray
     score: float
@@ -54,6 +58,7 @@ class FilterResult:
     plane: SupportPlane
     seconds: float
     stages: dict = field(default_factory=dict)
+    cut: str = ""
 
 
 class Job(NamedTuple):
@@ -293,31 +298,62 @@ class ParticleFilter:
 
     # -- the stages --
 
-    def run(self, progress: Progress | None = None) -> FilterResult:
+    def run(self, progress: Progress | None = None, *, deadline: Deadline | None = None) -> FilterResult:
         """Per-object beam search (each object in turn, the ones before it placed, the ones after
         it parked; `beam` distinct partial scenes kept, each with its own population), then the
         joint filter over all objects with the global moves, then ICP refinement. The first
-        `search_fraction` of the iterations go to the per-object stage."""
+        `search_fraction` of the iterations go to the per-object stage.
+
+        `progress` hears of every stage's work (`budget.WorkMeter`: iteration-equivalents; done ==
+        total once, as the run returns). With a `deadline` (default: `params.budget` from now, or
+        none), every stage checks it between device calls and stops once it has passed: the result
+        is the best whole-scene hypothesis so far, its `cut` naming the stage stopped. A
+        PerceptionBudgetError if the deadline passes before every object has been placed once."""
         t0 = time.perf_counter()
         stages = {"setup": self.setup_seconds, "search": 0.0, "joint": 0.0, "moves": 0.0, "refine": 0.0}
         p = self.params
         K, N = len(self.names), p.iterations
         n_search = int(round(N * p.search_fraction)) if K > 1 else 0
+        plan, priors = self.work_plan(n_search)
+        meter = WorkMeter(progress, plan, deadline if deadline is not None else Deadline(p.budget), priors=priors)
         trace: list[float] = []
         if n_search:
-            T, _, best = self.search(n_search, trace, progress)
+            T, _, best = self.search(n_search, trace, meter)
         else:
             T, best = self.initial_particles(), Hypothesis(self.parked_scene(), -np.inf)
         stages["search"] = time.perf_counter() - t0
-        T, lw, best = self.joint(T, best, N - n_search, 0.3 if n_search else 0.0, trace, progress, stages)
+        T, lw, best = self.joint(T, best, N - n_search, 0.3 if n_search else 0.0, trace, meter, stages)
         weights = normalized_weights(annealed_lambda(lw, p.ess_end) * lw)
         t1 = time.perf_counter()
-        if p.refine_top > 0:
+        if p.refine_top > 0 and not meter.out_of_time("refine"):
             best = self.refine(T, lw, best)
             trace.append(best.score)
+            meter.done("refine", best.score, "refine")
         stages["refine"] = time.perf_counter() - t1
+        meter.finish(best.score, f"cut by the budget in {meter.cut}" if meter.cut else "done")
         T_best = np.array(best.poses)
-        return FilterResult(T_best, best.score, tuple(trace), T, weights, self.plane, time.perf_counter() - t0, stages)
+        seconds = time.perf_counter() - t0
+        return FilterResult(T_best, best.score, tuple(trace), T, weights, self.plane, seconds, stages, meter.cut)
+
+    def work_plan(self, n_search: int) -> tuple[dict[str, int], dict[str, float]]:
+        """The pieces of work of each kind a run with `n_search` search iterations does, and their
+        prior costs in iterations scaled by the number of objects (`budget.WorkMeter`'s plan and
+        priors)."""
+        p, K = self.params, len(self.names)
+        calls = 2 if joint_chunks(p.iterations - n_search) > 1 else 1  # the global moves' rounds
+        pairs = K * (K - 1) // 2
+        plan = {
+            "iteration": p.iterations,
+            "multistart": K if n_search else 0,
+            "inject": (K if n_search else 0) + joint_chunks(p.iterations - n_search),
+            "swaps": calls if p.swaps and K > 1 else 0,
+            "exchange": calls if p.exchange else 0,
+            "replace": calls if p.replace and K > 1 else 0,
+            "replace-pairs": 1 if p.replace and K > 1 else 0,
+            "refine": 1 if p.refine_top > 0 else 0,
+        }
+        priors = {"swaps": 10.0 * pairs, "exchange": 10.0 * (pairs + K), "replace": 30.0 * K, "replace-pairs": 60.0 * K}
+        return plan, priors
 
     def parked_scene(self) -> np.ndarray:
         """A scene (K, 4, 4) with every object parked out of view (1 m deep, 10 m apart)."""
@@ -327,13 +363,13 @@ class ParticleFilter:
         T[:, 2, 3] = 1.0
         return T
 
-    def search(
-        self, n_iter: int, trace: list[float], progress: Progress | None
-    ) -> tuple[np.ndarray, np.ndarray, Hypothesis]:
+    def search(self, n_iter: int, trace: list[float], meter: WorkMeter) -> tuple[np.ndarray, np.ndarray, Hypothesis]:
         """The per-object beam search over `n_iter` iterations: objects largest first (a small
         object placed first fits inside a large one's points), each kept partial scene proposing
         the next object by the multi-start; the `beam` best distinct ones kept, each annealed with
-        its own population. Returns the particles, their scores and the best scene."""
+        its own population. Once `meter`'s deadline has passed, the object's iterations stop and
+        its refinement is skipped; a PerceptionBudgetError if objects are left to place. Returns
+        the particles, their scores and the best scene."""
         p = self.params
         P, K = p.particles, len(self.names)
         per = [n_iter // K + (1 if k < n_iter % K else 0) for k in range(K)]
@@ -343,7 +379,10 @@ class ParticleFilter:
         sizes = [sl.stop - sl.start for sl in groups(P, beam)]
         for step, k in enumerate(order):
             placed = order[:step]
+            if step and meter.out_of_time("search"):
+                raise self.budget_error(meter, step)
             out = self.multistarts([Job(k, b.poses, p.oversample * P // len(bests), placed) for b in bests])
+            meter.done("multistart", max(float(np.max(c.scores)) for c in out), "search")
             parents = [np.full(len(c.scores), g) for g, c in enumerate(out)]
             bests, T, lw, src = beam_select(
                 np.concatenate([c.scenes for c in out]),
@@ -355,11 +394,22 @@ class ParticleFilter:
                 p.ess_start,
             )
             weights = [out[g].weights for g in src]
+            schedule = Schedule(per[step], 0.0, 0.6)
             T, lw, bests = anneal(
-                self, T, lw, [k], Schedule(per[step], 0.0, 0.6), bests, weights=weights, trace=trace, progress=progress
+                self, T, lw, [k], schedule, bests, weights=weights, trace=trace, meter=meter, stage="search"
             )
-            T, lw, bests = self.inject_refined(T, lw, bests, [k])
+            if not meter.out_of_time("search"):
+                T, lw, bests = self.inject_refined(T, lw, bests, [k])
+                meter.done("inject", max(b.score for b in bests), "search")
         return T, lw, max(bests, key=lambda b: b.score)
+
+    def budget_error(self, meter: WorkMeter, placed: int) -> PerceptionBudgetError:
+        """The error of a deadline passed with only `placed` of the objects placed."""
+        d = meter.deadline
+        return PerceptionBudgetError(
+            f"the time budget of {d.seconds:g} s ran out ({d.elapsed():.1f} s, set-up included) after placing "
+            f"{placed} of {len(self.names)} objects: no whole-scene estimate yet; give a larger budget"
+        )
 
     def joint(
         self,
@@ -368,52 +418,72 @@ class ParticleFilter:
         n_iter: int,
         a0: float,
         trace: list[float],
-        progress: Progress | None,
+        meter: WorkMeter,
         stages: dict,
     ) -> tuple[np.ndarray, np.ndarray, Hypothesis]:
         """The joint filter over particles T: every object diffused in turn (with position swaps)
         over `n_iter` iterations in up to 4 chunks of the schedule from `a0` to 1, the refined
         best hypotheses injected after each; after the first and the last chunk, the global moves
         (pair swaps, the exchange, leave-one-out, and last leave-two-out), the new best put in
-        place of the worst particle. Adds its seconds to `stages` ("joint", "moves")."""
+        place of the worst particle. Adds its seconds to `stages` ("joint", "moves"). Once `meter`'s
+        deadline has passed, what is left is skipped (the best so far returned)."""
         K = len(self.names)
         lw = self.score(T)
         i = int(np.argmax(lw))
         if lw[i] > best.score or not np.isfinite(best.score):
             best = Hypothesis(T[i], lw[i])
-        chunks = max(1, min(4, n_iter // 10))
+        chunks = joint_chunks(n_iter)
         for c in range(chunks):
+            if meter.out_of_time("joint"):
+                break
             n_c = n_iter // chunks + (1 if c < n_iter % chunks else 0)
             ca, cb = a0 + (1 - a0) * c / chunks, a0 + (1 - a0) * (c + 1) / chunks
             t1 = time.perf_counter()
+            schedule = Schedule(n_c, ca, cb)
             T, lw, (best,) = anneal(
-                self, T, lw, list(range(K)), Schedule(n_c, ca, cb), [best], swaps=True, trace=trace, progress=progress
+                self, T, lw, list(range(K)), schedule, [best], swaps=True, trace=trace, meter=meter, stage="joint"
             )
-            T, lw, (best,) = self.inject_refined(T, lw, [best])
+            if not meter.out_of_time("joint"):
+                T, lw, (best,) = self.inject_refined(T, lw, [best])
+                meter.done("inject", best.score, "joint")
             t2 = time.perf_counter()
             stages["joint"] += t2 - t1
-            if c in (0, chunks - 1):
-                best = self.global_moves(T, lw, best, last=c == chunks - 1)
+            if c in (0, chunks - 1) and not meter.out_of_time("moves"):
+                best = self.global_moves(T, lw, best, last=c == chunks - 1, meter=meter)
             stages["moves"] += time.perf_counter() - t2
         return T, lw, best
 
-    def global_moves(self, T: np.ndarray, lw: np.ndarray, best: Hypothesis, last: bool) -> Hypothesis:
+    def global_moves(
+        self, T: np.ndarray, lw: np.ndarray, best: Hypothesis, last: bool, meter: WorkMeter | None = None
+    ) -> Hypothesis:
         """The enabled global moves on `best`, in turn: pair swaps, then the assignment exchange,
         leave-one-out and (`last`) leave-two-out; after the swaps and after the others, the best so
-        far takes the place of the worst of particles T, scores lw (in place)."""
+        far takes the place of the worst of particles T, scores lw (in place). Each kind of move
+        is reported to `meter`, and once its deadline has passed the kinds left are skipped."""
         p, K = self.params, len(self.names)
-        if p.swaps and K > 1:
-            best = moves.swaps(self, best)
-            _put_best(T, lw, best)
+        kinds = [
+            ("swaps", p.swaps and K > 1, lambda b: moves.swaps(self, b)),
+            ("exchange", p.exchange, lambda b: moves.exchange(self, b)),
+            ("replace", p.replace and K > 1, lambda b: moves.replace(self, b)),
+            ("replace-pairs", last and p.replace and K > 1, lambda b: moves.replace(self, b, pairs=True)),
+        ]
+        for kind, enabled, move in kinds:
+            if not enabled or (meter is not None and meter.out_of_time("moves")):
+                continue
+            best = move(best)
+            if kind == "swaps":
+                _put_best(T, lw, best)
+            if meter is not None:
+                meter.done(kind, best.score, "moves")
         if p.exchange or p.replace:
-            if p.exchange:
-                best = moves.exchange(self, best)
-            if p.replace and K > 1:
-                best = moves.replace(self, best)
-                if last:
-                    best = moves.replace(self, best, pairs=True)
             _put_best(T, lw, best)
         return best
+
+
+def joint_chunks(n_iter: int) -> int:
+    """The joint stage's chunks for `n_iter` iterations (1 to 4; the global moves follow the first
+    and the last)."""
+    return max(1, min(4, n_iter // 10))
 
 
 def _put_best(T: np.ndarray, lw: np.ndarray, best: Hypothesis) -> None:
