@@ -8,10 +8,11 @@ any object of its scene within the iteration's distance); only the search is arr
   scene or iteration, and one query serves every scene of the batch (SciPy's `workers` threads);
 - a sample j faces the camera where n_j . p_j + n_j . R^T t < 0 (the camera-frame test n . x < 0
   in the model frame); the nearest sample of all is the nearest camera-facing one whenever it
-  faces the camera, else that pose's facing samples are searched (brute force, or a KD-tree
-  of them built for many such queries), so the answer is exactly the nearest camera-facing sample;
-- only the (scene, observed point) pairs within reach of an object are queried for it (no sample
-  lies farther than its bounding radius from its centre), and an object that does not move in a
+  faces the camera, else the first facing one of its 8 nearest, else (all 8 face away and the
+  farthest is still within reach) the nearest of that pose's facing samples (brute force, or a
+  KD-tree of them for many such queries): exactly the nearest camera-facing sample;
+- only the (scene, observed point) pairs within reach of an object are queried for it (within
+  the distance of its bounding sphere, then of its samples' box in the model frame), and an object that does not move in a
   scene is searched once per call (its samples and the observed points stay put), not once per
   iteration: the multi-start's and the moves' fits move one object against placed ones.
 
