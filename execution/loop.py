@@ -107,6 +107,7 @@ class Loop:
         )
         self.retry_estimator = retry_estimator or estimator
         self._retry: BeliefTracker | None = None
+        self.perception_time = 0.0  # [s] every estimate of the run so far (a failed one's included)
 
     # --- perception and grounding -------------------------------------------------------------------
 
@@ -136,12 +137,14 @@ class Loop:
         else:
             perceived = self.tracker.estimate(frame, names, self.rng, expected, moved=moved)
         seconds = time.perf_counter() - t0
+        self.perception_time += seconds
         g, doubt = self._ground(step, perceived, names)
         if doubt and names:
             self.progress(f"      re-estimating afresh with a larger budget ({doubt})")
             t1 = time.perf_counter()
             perceived = self._retry_tracker().estimate(frame, names, self.rng, None, expected)
             seconds += time.perf_counter() - t1
+            self.perception_time += time.perf_counter() - t1
             g, doubt = self._ground(step, perceived, names)
             if g is None and step > 0:  # e.g. an object fallen off every declared support
                 raise ExecutionError(f"the scene left the goal scene's model after step {step}: {doubt}")
@@ -304,7 +307,7 @@ class Loop:
             tuple(state.plans),
             state.replans,
             sum(s.grasp_retries for s in state.steps),
-            state.perception_time,
+            self.perception_time,
             time.perf_counter() - t0,
             state.goal_perceived,
             goal_true,
@@ -320,7 +323,6 @@ class Loop:
         check_reach(self.goal_scene, self.backend.T_world_base)
         self.to_observe_pose(self.goal_scene.initial)  # the first view too: torso up, arm out of view
         g = self.observe(0, None)
-        state.perception_time += g.perception_time
         if goal_holds(self.goal_scene.goal, g.facts):
             state.goal_perceived = True
             return "the goal already holds"
@@ -340,7 +342,6 @@ class Loop:
             expected = expected_after(g.facts, action, self.goal_scene.domain)
             prior = self._expected_world(g.belief, ref)
             g_next = self.observe(step, prior, (action.args[1],))
-            state.perception_time += g_next.perception_time
             have = normalised(g_next.facts, self.declared)
             want = normalised(expected, self.declared)
             unexpected, missing = sorted(map(str, have - want)), sorted(map(str, want - have))
@@ -401,5 +402,4 @@ class _RunState:
     steps: list[StepRecord] = field(default_factory=list)
     plans: list[Plan] = field(default_factory=list)
     replans: int = 0
-    perception_time: float = 0.0
     goal_perceived: bool = False

@@ -125,3 +125,4 @@ def test_an_estimate_that_stays_impossible_is_a_perception_error(tmp_path):
     assert result.status is RunStatus.FAILED and not result.steps
     assert result.exit_code == PerceptionError.exit_code == 12, result.reason
     assert "stays impossible after a re-estimate" in result.reason and "a floats" in result.reason
+    assert result.perception_time > 0  # the failed estimates' time is counted
