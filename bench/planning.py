@@ -3,14 +3,20 @@
 `quality` (the default): every engine on the shipped scenes and on seeded random towers
 (problems.towers.random_scene); each plan's length against the optimum (where fast-downward-opt
 proves it within its timeout) and against a lower bound (planner.bounds: two actions for every
-object that must move). Timeouts are recorded, not dropped. Writes bench/results/planning.csv.
+object that must move, four for one that must leave its goal support and come back). Timeouts
+are recorded, not dropped; the slow engines (fast-downward-opt, pyperplan) run only up to
+`--slow-up-to` objects (they time out from 15-20 on), rows beyond say `not run`. Besides the
+engines of planner.engines, two variants of the anytime engine measure its parts in the same
+run: `anytime-lama2011` (the engine before plan neighbourhood search and the FF iterations:
+LAMA-2011's iterations, merged moves only) and `anytime-merge-only` (today's search, merged
+moves only). Writes bench/results/planning.csv.
 
 `overhead`: wall time of `goalscene plan seed` in fresh processes, this tree against an older
 revision (`--baseline`, a link tree of `git archive`, before or after issue 15's front end),
 alternated in one run, and where the time of each tree's command goes.
 
     .venv/bin/python -m bench.planning [quality] [--sizes 3 5 8 10 15 20 25 50] [--instances 2]
-        [--large-instances 1] [--timeout 10] [--engines ...]
+        [--large-instances 3] [--timeout 10] [--engines ...] [--slow-up-to 20]
     .venv/bin/python -m bench.planning overhead [--baseline REV] [--repeats 5]
 """
 
@@ -18,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import os
 import statistics
 import subprocess
@@ -30,7 +37,25 @@ import numpy as np
 
 RESULTS = Path(__file__).resolve().parent / "results"
 REPO = Path(__file__).resolve().parents[1]
-ENGINES = ("fast-downward", "fast-downward-anytime", "fast-downward-opt", "pyperplan")
+ENGINES = (
+    "fast-downward",
+    "fast-downward-anytime",
+    "anytime-lama2011",
+    "anytime-merge-only",
+    "fast-downward-opt",
+    "pyperplan",
+)
+SLOW = ("fast-downward-opt", "pyperplan")
+# The anytime engine's search before this bench's comparison (commit ec08512): LAMA-2011's iterations.
+_LAMA_2011 = (
+    "let(hlm1,eval_modify_costs(landmark_sum(lm_factory=lm_reasonable_orders_hps(lm_rhw()),pref=false),cost_type=one),"
+    "let(hff1,eval_modify_costs(ff(),cost_type=one),"
+    "let(hlm,landmark_sum(lm_reasonable_orders_hps(lm_rhw()),pref=true),let(hff,ff(),"
+    "iterated([lazy_greedy([hff1,hlm1],preferred=[hff1,hlm1],cost_type=one,reopen_closed=false),"
+    "lazy_greedy([hff,hlm],preferred=[hff,hlm]),"
+    + ",".join(f"lazy_wastar([hff,hlm],preferred=[hff,hlm],w={w})" for w in (5, 3, 2, 1))
+    + "],repeat_last=true)))))"
+)
 LARGE = 25  # [objects] from this size on, `--large-instances` instances (the slow part of the run)
 BASELINE = "d28b9b3^"  # the tree before issue 15's planner front end
 
@@ -57,30 +82,63 @@ def _movables(text: str) -> int:
     return sum(t == "movable" for t in load_task(PDDLSource(text)).problem.objects.values())
 
 
-def quality(sizes, instances: int, large_instances: int, timeout: float, seed: int, engines) -> list[dict]:
+def _variants() -> dict:
+    """The bench-only variants of the anytime engine (see the module's docstring), by name."""
+    from goalscene.planner.engines import FastDownwardAnytime
+
+    class Lama2011(FastDownwardAnytime):
+        name = "anytime-lama2011"
+        neighbourhood = False
+        search_options = ("--search", _LAMA_2011)
+
+    class MergeOnly(FastDownwardAnytime):
+        name = "anytime-merge-only"
+        neighbourhood = False
+
+    return {e.name: e for e in (Lama2011, MergeOnly)}
+
+
+def _solve(text: str, name: str, engine: str, timeout: float):
+    """`plan_problem` for the engines of planner.engines, `Engine.solve` for the bench's variants."""
     from goalscene.planner import PDDLSource, load_task, plan_problem
+    from goalscene.planner.supervise import Deadline
+
+    variants = _variants()
+    if engine not in variants:
+        return plan_problem(PDDLSource(text, name), engine=engine, timeout=timeout)
+    deadline = Deadline.after(timeout)
+    start = time.perf_counter()
+    result = variants[engine]().solve(load_task(PDDLSource(text, name)), deadline)
+    return dataclasses.replace(result, total_time=time.perf_counter() - start)
+
+
+def quality(
+    sizes, instances: int, large_instances: int, timeout: float, seed: int, engines, slow_up_to: int
+) -> list[dict]:
+    from goalscene.planner import PDDLSource, load_task
     from goalscene.planner.bounds import tabletop_lower_bound
 
     rows = []
     for name, n, text in _instances(sizes, instances, large_instances, seed):
         task = load_task(PDDLSource(text, name))
         bound = tabletop_lower_bound(task.domain, task.problem) or 0
-        results = {e: plan_problem(PDDLSource(text, name), engine=e, timeout=timeout) for e in engines}
+        results = {e: _solve(text, name, e, timeout) for e in engines if e not in SLOW or n <= slow_up_to}
         opt = results.get("fast-downward-opt")
         optimum = len(opt.plan) if opt is not None and opt.plan is not None else None
-        for engine, r in results.items():
-            length = len(r.plan) if r.plan is not None else None
+        for engine in engines:
+            r = results.get(engine)
+            length = len(r.plan) if r is not None and r.plan is not None else None
             row = dict(
                 instance=name,
                 n_objects=n,
                 engine=engine,
-                status=r.status.value,
+                status=r.status.value if r is not None else "not run",
                 plan_length=length if length is not None else "",
                 optimum=optimum if optimum is not None else "",
                 lower_bound=bound,
                 vs_optimum=round(length / optimum, 3) if length and optimum else "",
                 vs_bound=round(length / bound, 3) if length and bound else "",
-                total_time=round(r.total_time, 3),
+                total_time=round(r.total_time, 3) if r is not None else "",
             )
             print(",".join(str(v) for v in row.values()), flush=True)
             rows.append(row)
@@ -88,22 +146,32 @@ def quality(sizes, instances: int, large_instances: int, timeout: float, seed: i
 
 
 def summary(rows: list[dict]) -> None:
-    """Per engine: solved, worst ratio to the optimum, median ratio to LAMA-first at >= LARGE."""
+    """Per engine: solved, worst ratio to the optimum, and per size from LARGE objects on the
+    median (max) ratio to LAMA-first's length and to the lower bound; then, per large instance,
+    LAMA-first's length over the bound (below 1 / 0.75 no plan can be 0.75x LAMA-first's)."""
     first = {r["instance"]: r["plan_length"] for r in rows if r["engine"] == "fast-downward" and r["plan_length"]}
+    sizes = sorted({r["n_objects"] for r in rows if r["n_objects"] >= LARGE and r["instance"].startswith("towers")})
     for engine in dict.fromkeys(r["engine"] for r in rows):
-        mine = [r for r in rows if r["engine"] == engine]
+        mine = [r for r in rows if r["engine"] == engine and r["status"] != "not run"]
         solved = [r for r in mine if r["plan_length"] != ""]
         vs_opt = [r["vs_optimum"] for r in solved if r["vs_optimum"] != ""]
-        large = [
-            r["plan_length"] / first[r["instance"]]
-            for r in solved
-            if r["n_objects"] >= LARGE and r["instance"] in first
-        ]
-        print(
-            f"{engine}: solved {len(solved)}/{len(mine)}; vs optimum max {max(vs_opt, default=float('nan')):.2f} "
-            f"({len(vs_opt)} known); vs LAMA-first at >= {LARGE} objects median "
-            f"{statistics.median(large) if large else float('nan'):.2f} ({len(large)})"
-        )
+        line = f"{engine}: solved {len(solved)}/{len(mine)}; vs optimum max {max(vs_opt, default=float('nan')):.2f} "
+        line += f"({len(vs_opt)} known)"
+        for n in sizes:
+            big = [r for r in solved if r["n_objects"] == n and r["instance"] in first]
+            if big:
+                ratios = [r["plan_length"] / first[r["instance"]] for r in big]
+                line += f"; {n} objects: vs LAMA-first {statistics.median(ratios):.2f} (max {max(ratios):.2f}),"
+                line += f" vs bound {statistics.median(r['vs_bound'] for r in big):.2f},"
+                line += f" time max {max(r['total_time'] for r in big):.1f} s ({len(big)})"
+        print(line)
+    for r in rows:
+        if r["engine"] == "fast-downward" and r["n_objects"] >= LARGE and r["plan_length"] and r["lower_bound"]:
+            ratio = r["plan_length"] / r["lower_bound"]
+            verdict = "0.75x attainable at best" if ratio >= 1 / 0.75 else "0.75x unattainable"
+            print(
+                f"{r['instance']}: LAMA-first {r['plan_length']} / bound {r['lower_bound']} = {ratio:.2f} ({verdict})"
+            )
 
 
 # --- overhead of `goalscene plan seed` -----------------------------------------------------------
@@ -228,9 +296,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("mode", nargs="?", choices=("quality", "overhead"), default="quality")
     parser.add_argument("--sizes", type=int, nargs="+", default=[3, 5, 8, 10, 15, 20, 25, 50])
     parser.add_argument("--instances", type=int, default=2, help=f"random instances per size below {LARGE}")
-    parser.add_argument("--large-instances", type=int, default=1, help=f"random instances per size from {LARGE}")
+    parser.add_argument("--large-instances", type=int, default=3, help=f"random instances per size from {LARGE}")
     parser.add_argument("--timeout", type=float, default=10.0, help="[s] per engine and instance")
     parser.add_argument("--engines", nargs="+", default=list(ENGINES))
+    parser.add_argument("--slow-up-to", type=int, default=20, help=f"[objects] largest size {', '.join(SLOW)} run on")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=RESULTS)
     parser.add_argument("--baseline", default=BASELINE, help="git revision to compare the overhead with")
@@ -240,7 +309,9 @@ def main(argv: list[str] | None = None) -> int:
         overhead(args.baseline, args.repeats)
         return 0
     print("instance,n_objects,engine,status,plan_length,optimum,lower_bound,vs_optimum,vs_bound,total_time")
-    rows = quality(args.sizes, args.instances, args.large_instances, args.timeout, args.seed, args.engines)
+    rows = quality(
+        args.sizes, args.instances, args.large_instances, args.timeout, args.seed, args.engines, args.slow_up_to
+    )
     args.out.mkdir(parents=True, exist_ok=True)
     with open(args.out / "planning.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))

@@ -11,6 +11,7 @@ pyperplan runs in the child itself. Neither loads Unified Planning: plans are va
 from __future__ import annotations
 
 import abc
+import contextlib
 import importlib.util
 import os
 import subprocess
@@ -56,17 +57,17 @@ class Search:
     message: str = ""
 
 
-# LAMA-2011 (Fast Downward's seq-sat-lama-2011, unit-cost branch) with LAMA-first's search first:
-# the first plan is LAMA-first's, every later one shorter.
-_LAMA_ANYTIME = (
+# LAMA-first's search first (so the first plan is LAMA-first's, every later one shorter), then
+# lazy weighted A* on the FF heuristic with preferred operators, w = 2, then 1 (repeated, each
+# bounded by the best plan so far). LAMA-2011's own later iterations (FF and landmarks, w = 5,
+# 3, 2, 1) found no plan within 10 s from 25 objects on; this sequence finds 54 actions where
+# they kept 92 (bench/NOTES.md, "Planner (issue 15)").
+_FIRST = (
     "let(hlm1,eval_modify_costs(landmark_sum(lm_factory=lm_reasonable_orders_hps(lm_rhw()),pref=false),cost_type=one),"
-    "let(hff1,eval_modify_costs(ff(),cost_type=one),"
-    "let(hlm,landmark_sum(lm_reasonable_orders_hps(lm_rhw()),pref=true),let(hff,ff(),"
-    "iterated([lazy_greedy([hff1,hlm1],preferred=[hff1,hlm1],cost_type=one,reopen_closed=false),"
-    "lazy_greedy([hff,hlm],preferred=[hff,hlm]),"
-    + ",".join(f"lazy_wastar([hff,hlm],preferred=[hff,hlm],w={w})" for w in (5, 3, 2, 1))
-    + "],repeat_last=true)))))"
+    "let(hff1,eval_modify_costs(ff(),cost_type=one),let(hff,ff(),iterated(["
+    "lazy_greedy([hff1,hlm1],preferred=[hff1,hlm1],cost_type=one,reopen_closed=false),{later}],repeat_last=true))))"
 )
+_ANYTIME = _FIRST.format(later=",".join(f"lazy_wastar([hff],preferred=[hff],w={w})" for w in (2, 1)))
 
 
 class Engine(abc.ABC):
@@ -75,6 +76,7 @@ class Engine(abc.ABC):
     name: str = ""
     optimal: bool = False  # whether its plans are proven shortest (unit costs)
     anytime: bool = False  # whether it improves its plan until the deadline
+    neighbourhood: bool = True  # (anytime) whether plans are improved by planner.neighbourhood too
 
     def solve(self, task: Task, deadline: Deadline, meanwhile: Callable[[], None] | None = None) -> PlanResult:
         """Plan for `task` before `deadline`; the returned plan is validated.
@@ -138,28 +140,45 @@ class FastDownward(Engine):
     search_options: tuple[str, ...] = ()  # ... and after them
 
     def _search(self, task: Task, scratch: Path, deadline: Deadline) -> tuple[PlanStatus, Plan | None, str]:
-        stop, enough, found = deadline, None, _plans
         if self.anytime:
-            from goalscene.planner.bounds import tabletop_lower_bound
-
-            stop = Deadline(deadline.end - min(VALIDATION_MARGIN, 0.1 * deadline.remaining()))
-            found = _ShortenedPlans(task)
-            bound = tabletop_lower_bound(task.domain, task.problem)
-            if bound is not None:
-                enough = lambda: any(len(p) <= bound for p in found(scratch))  # noqa: E731
-        code, log = _run_driver(scratch, self.options, self.search_options, stop, enough)
-        plans = found(scratch)
+            return self._search_anytime(task, scratch, deadline)
+        code, log = _run_driver(scratch, self.options, self.search_options, deadline)
+        plans = _plans(scratch)
         if plans:
-            best = min(plans, key=len)
-            if not self.anytime:
-                return PlanStatus.SOLVED, best, ""
-            why = {None: " (stopped at the time limit)", -1: " (as short as the lower bound)"}.get(code, "")
-            return PlanStatus.SOLVED, best, f"best of {len(plans)} plans{why}"
-        if code is None or code in _FD_TIMEOUT:
-            return PlanStatus.TIMEOUT, None, "no plan in time"
-        if code in _FD_EXIT:
-            return _FD_EXIT[code], None, ""
-        return PlanStatus.ERROR, None, f"Fast Downward exit code {code}: {_last_lines(log)}"
+            return PlanStatus.SOLVED, min(plans, key=len), ""
+        return _failure(code, log)
+
+    def _search_anytime(self, task: Task, scratch: Path, deadline: Deadline) -> tuple[PlanStatus, Plan | None, str]:
+        """Search until the deadline (less a margin for validation), the search space's end, or
+        a plan as short as the lower bound, improving the plans found meanwhile."""
+        from goalscene.planner.anytime import AnytimePlans
+        from goalscene.planner.bounds import tabletop_lower_bound
+
+        stop = Deadline(deadline.end - min(VALIDATION_MARGIN, 0.1 * deadline.remaining()))
+        found = AnytimePlans(task, scratch, self.neighbourhood)
+        bound = tabletop_lower_bound(task.domain, task.problem)
+
+        def between(seconds: float) -> bool:
+            found.work(seconds)
+            shortest = min((len(p) for p in found.plans()), default=None)
+            return shortest is not None and (found.proven_optimal or (bound is not None and shortest <= bound))
+
+        code, log = _run_driver(scratch, self.options, self.search_options, stop, between)
+        found.update()
+        plans = found.plans()
+        if not plans:
+            return _failure(code, log)
+        why = {None: " (stopped at the time limit)", -1: " (proven shortest)"}.get(code, "")
+        return PlanStatus.SOLVED, min(plans, key=len), f"best of {len(found.found)} plans{why}"
+
+
+def _failure(code: int | None, log: str) -> tuple[PlanStatus, Plan | None, str]:
+    """The answer of a Fast Downward run that wrote no plan: its exit `code` (None: stopped)."""
+    if code is None or code in _FD_TIMEOUT:
+        return PlanStatus.TIMEOUT, None, "no plan in time"
+    if code in _FD_EXIT:
+        return _FD_EXIT[code], None, ""
+    return PlanStatus.ERROR, None, f"Fast Downward exit code {code}: {_last_lines(log)}"
 
 
 class FastDownwardOptimal(FastDownward):
@@ -172,17 +191,18 @@ class FastDownwardOptimal(FastDownward):
 
 
 class FastDownwardAnytime(FastDownward):
-    """Fast Downward's LAMA-2011 iterated search, after a first iteration that is LAMA-first's own
-    search (so its first plan is LAMA-first's): greedy search, then weighted A* (w = 5, 3, 2, 1),
-    each bounded by the best plan so far. Every plan found is shortened by merging an object's
-    consecutive moves (planner.improve, tabletop domain). It stops when the search space is
-    exhausted, at the deadline, or once a plan is as short as planner.bounds' lower bound, and
-    returns the shortest plan."""
+    """Fast Downward's iterated search: LAMA-first's own search first (so its first plan is
+    LAMA-first's), then lazy weighted A* on FF (w = 2, then 1 repeated), each bounded by the best
+    plan so far. Every plan found is shortened (planner.anytime: merged moves, action
+    elimination, plan neighbourhood graph search on the best plan while the search goes on). It
+    stops when the search space is exhausted, at the deadline, or once its plan is proven
+    shortest (as short as planner.bounds' lower bound, or the neighbourhood search saw every
+    reachable state), and returns the shortest plan."""
 
     name = "fast-downward-anytime"
     anytime = True
-    options = ()
-    search_options = ("--search", _LAMA_ANYTIME)
+    options = ("--keep-sas-file",)  # output.sas, the translated task planner.neighbourhood searches
+    search_options = ("--search", _ANYTIME)
 
 
 class Pyperplan(Engine):
@@ -209,10 +229,11 @@ def _run_driver(
     options: tuple[str, ...],
     search_options: tuple[str, ...],
     stop: Deadline,
-    enough: Callable[[], bool] | None = None,
+    between: Callable[[float], bool] | None = None,
 ) -> tuple[int | None, str]:
-    """Run Fast Downward in `scratch` until it ends, `stop` comes (code None) or `enough()` holds
-    (checked every POLL s; code -1): (its exit code, its log)."""
+    """Run Fast Downward in `scratch` until it ends, `stop` comes (code None) or `between(s)`,
+    called with time slices of POLL s at most while it runs, returns True (code -1): (its exit
+    code, its log)."""
     cmd = [sys.executable, str(fast_downward_driver()), "--plan-file", "sas_plan", *options]
     cmd += ["domain.pddl", "problem.pddl", *search_options]
     log_path = scratch / "planner.log"
@@ -224,11 +245,13 @@ def _run_driver(
         )
         code: int | None = None
         while code is None and stop.remaining() > 0:
-            try:
-                code = proc.wait(timeout=min(POLL, stop.remaining()) if enough is not None else stop.remaining())
-            except subprocess.TimeoutExpired:
-                if enough is not None and enough():
-                    code = -1
+            if between is None:
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    code = proc.wait(timeout=stop.remaining())
+            elif between(min(POLL, stop.remaining())):
+                code = -1
+            else:
+                code = proc.poll()
         if proc.poll() is None:
             kill_tree(proc.pid)
             proc.wait()
@@ -237,33 +260,10 @@ def _run_driver(
 
 def _plans(scratch: Path) -> list[Plan]:
     """Every complete plan Fast Downward wrote (sas_plan, or sas_plan.1, .2, ... when anytime)."""
-    plans = (_plan_file(path) for path in sorted(scratch.glob("sas_plan*")))
+    from goalscene.planner.anytime import plan_file
+
+    plans = (plan_file(path) for path in sorted(scratch.glob("sas_plan*")))
     return [p for p in plans if p is not None]
-
-
-def _plan_file(path: Path) -> Plan | None:
-    text = path.read_text(errors="replace")
-    if "; cost = " not in text:  # the last line: a file cut short by the deadline has none
-        return None
-    return parse_plan(text, path.name)
-
-
-class _ShortenedPlans:
-    """The complete plans Fast Downward wrote so far, each shortened once by planner.improve."""
-
-    def __init__(self, task: Task):
-        self.task = task
-        self.seen: dict[str, Plan] = {}
-
-    def __call__(self, scratch: Path) -> list[Plan]:
-        from goalscene.planner.improve import merge_moves
-
-        for path in sorted(scratch.glob("sas_plan*")):
-            if path.name not in self.seen:
-                plan = _plan_file(path)
-                if plan is not None:
-                    self.seen[path.name] = merge_moves(self.task.domain, self.task.problem, plan)
-        return list(self.seen.values())
 
 
 def _last_lines(log: str, n: int = 3) -> str:

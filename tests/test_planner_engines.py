@@ -227,3 +227,19 @@ def test_tabletop_lower_bound_never_exceeds_the_optimum():
         assert bound is not None and 0 < bound <= optimum
         tight += bound == optimum
     assert tight >= len(texts) // 2  # a bound worth stopping at, not a trivial one
+
+
+def test_lower_bound_counts_an_object_that_leaves_its_goal_support_and_comes_back():
+    """b rests on a, as the goal wants, but a must go onto c: b moves away and back (two moves),
+    a once: 6 actions, the optimum (two actions a move would say 4)."""
+    from goalscene.planner import PDDLSource, load_task, plan_problem
+    from goalscene.planner.bounds import tabletop_lower_bound
+    from goalscene.problems.towers import TABLE, TowerScene, problem_text
+
+    scene = TowerScene(
+        "back-again", (TABLE,), {"table-q1": ["a", "b"], "table-q2": ["c"]}, [("table", ["c", "a", "b"])]
+    )
+    text = problem_text(scene)
+    task = load_task(PDDLSource(text))
+    optimum = len(plan_problem(PDDLSource(text), engine="fast-downward-opt", timeout=60).plan)
+    assert tabletop_lower_bound(task.domain, task.problem) == optimum == 6
