@@ -200,13 +200,20 @@ def data_notes() -> Iterator[None]:
 
 def run_estimator(est, frame, names, seed: int, quiet: bool, label: str = "", position: int = 0):
     """`est.estimate` with a tqdm bar on stderr. The bar follows the estimator's progress calls
-    (`plugin.Progress`: done, total, score, and the stage where the estimator names it); once the
-    iterations are done it says the estimate is being finished, and its clock keeps running until
-    the estimate returns, so no stage passes silently."""
+    (`plugin.Progress`: done, total, score, and the stage where the estimator names it; the particle
+    filter counts every stage, and with a budget runs against the clock); for an estimator that
+    counts its iterations only, once they are done the bar says the estimate is being finished and
+    that the time left is unknown. Its clock keeps running until the estimate returns, so no stage
+    passes silently."""
     import numpy as np
     from tqdm import tqdm
 
-    bar = tqdm(total=1, desc=label or "perceive", file=sys.stderr, disable=quiet, leave=False, position=position)
+    # smoothing 0: the time left is the elapsed time extrapolated over done / total, which the
+    # filter keeps in step with its seconds (iteration-equivalents costed by measured time)
+    bar = tqdm(
+        total=1, desc=label or "perceive", file=sys.stderr, disable=quiet, leave=False, position=position, smoothing=0
+    )
+    bar.set_postfix_str("set-up", refresh=False)
     lock, stop = threading.Lock(), threading.Event()
 
     def progress(i, n, score, *, stage: str = ""):

@@ -352,7 +352,8 @@ class ParticleFilter:
             "replace-pairs": 1 if p.replace and K > 1 else 0,
             "refine": 1 if p.refine_top > 0 else 0,
         }
-        priors = {"swaps": 10.0 * pairs, "exchange": 10.0 * (pairs + K), "replace": 30.0 * K, "replace-pairs": 60.0 * K}
+        # in a multi-start's 30 units; as measured on YCB-Video 000001 on the CPU (bench/NOTES.md)
+        priors = {"swaps": 10.0 * pairs, "exchange": 10.0 * (pairs + K), "replace": 15.0 * K, "replace-pairs": 40.0 * K}
         return plan, priors
 
     def parked_scene(self) -> np.ndarray:
