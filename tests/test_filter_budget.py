@@ -156,6 +156,20 @@ def test_the_work_meter_on_a_plan_it_can_count():
     assert calls2[-1] == (50, 100)  # half the budget spent, 1 % of the work done
 
 
+def test_a_piece_predicted_to_end_past_the_deadline_is_not_started():
+    clock = FakeClock()
+    m = WorkMeter(None, {"iteration": 10, "swaps": 2}, Deadline(20.0, clock))
+    assert m.affords("swaps", "moves")  # nothing measured yet: no prediction
+    clock.tick(1.0)
+    m.done("iteration", 0.0, "joint")
+    clock.tick(8.0)
+    m.done("swaps", 0.0, "moves")  # 8 s a round of swaps
+    assert m.affords("iteration", "joint") and m.affords("swaps", "moves") and m.cut == ""  # 9 + 8 < 20
+    clock.tick(4.0)
+    assert m.affords("iteration", "joint") and not m.affords("swaps", "moves") and m.cut == "moves"  # 13 + 8 > 20
+    assert not m.expired()
+
+
 @pytest.mark.parametrize("bad", [0.0, -1.0, math.nan, math.inf, MAX_BUDGET * 2])
 def test_a_nonsensical_budget_is_refused(bad):
     with pytest.raises(ValueError, match="budget"):

@@ -119,6 +119,19 @@ class WorkMeter:
         self.cut = self.cut or stage
         return True
 
+    def affords(self, kind: str, stage: str) -> bool:
+        """Whether one piece of `kind` is predicted to end within the budget (its measured or prior
+        cost, `rate`): always without a budget or before anything has been measured; never once it
+        is spent. If not, `stage` is recorded as `cut` (a long piece is not started in vain)."""
+        d = self.deadline
+        if d.seconds is None:
+            return True
+        r = self.rate(kind)
+        if d.elapsed() + (0.0 if r is None else r * self.priors[kind]) < d.seconds:
+            return True
+        self.cut = self.cut or stage
+        return False
+
     def rate(self, kind: str) -> float | None:
         """Measured seconds per prior unit of `kind` (or of a like kind), None if nothing ran yet."""
         chain = [kind]

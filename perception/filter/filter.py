@@ -46,9 +46,9 @@ class FilterResult:
     """The best scene (K, 4, 4) T_camera_object, its log-likelihood, the particle set and trace;
     `seconds` of the run and, per stage ("setup": the filter's construction, "search": the
     per-object beam search, "joint": the joint filter's iterations, "moves": the global moves,
-    "refine": the final ICP), its seconds in `stages`; `cut`: the stage the time budget stopped
-    ("search", "joint", "moves", "refine": that stage and those after it cut short or skipped; "":
-    every stage ran to its end)."""
+    "refine": the final ICP), its seconds in `stages`; `cut`: the first stage the time budget cut
+    short or skipped work of ("search", "joint", "moves", "refine"; "": every stage ran to its
+    end)."""
 
     T_camera_objects: np.ndarray
     score: float
@@ -460,7 +460,8 @@ class ParticleFilter:
         """The enabled global moves on `best`, in turn: pair swaps, then the assignment exchange,
         leave-one-out and (`last`) leave-two-out; after the swaps and after the others, the best so
         far takes the place of the worst of particles T, scores lw (in place). Each kind of move
-        is reported to `meter`, and once its deadline has passed the kinds left are skipped."""
+        is reported to `meter`; one predicted to end past its deadline is skipped
+        (`WorkMeter.affords`)."""
         p, K = self.params, len(self.names)
         kinds = [
             ("swaps", p.swaps and K > 1, lambda b: moves.swaps(self, b)),
@@ -469,7 +470,7 @@ class ParticleFilter:
             ("replace-pairs", last and p.replace and K > 1, lambda b: moves.replace(self, b, pairs=True)),
         ]
         for kind, enabled, move in kinds:
-            if not enabled or (meter is not None and meter.out_of_time("moves")):
+            if not enabled or (meter is not None and not meter.affords(kind, "moves")):
                 continue
             best = move(best)
             if kind == "swaps":
