@@ -7,7 +7,12 @@ e.g. `execution.tracking.BeliefTracker.static`) and go into the camera frame wit
 `T_world_camera`: one triangle mesh (`domain.shapes.geometry_mesh` of each part; containers are
 their walls and floor). The support plane's observed extent is the convex hull of its inliers (in
 the support frame's x, y), pushed out by a margin: beyond it the camera sees something else (the
-floor behind the table), so the plane is not drawn there.
+floor behind the table), so the plane is not drawn there. An empty Scene (`Scene(())`) gives the
+bounded support alone, for a frame whose static parts are unknown (no camera pose needed).
+
+The particle filter builds one per frame (`ParticleFilter(..., static=Scene)`, reached through
+`PoseEstimator.estimate(..., static=...)`); without it the filter's scores are those of the plane
+cast per ray, bit for bit.
 """
 
 from __future__ import annotations

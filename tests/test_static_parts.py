@@ -276,3 +276,35 @@ def test_static_parts_reach_only_the_plugins_that_use_them(bin_scene) -> None:
         ParticleFilterEstimator(particles=4, iterations=1).estimate(
             blind, ["block"], np.random.default_rng(0), static=static
         )
+
+
+def test_the_belief_tracker_hands_its_static_parts_to_the_estimator(bin_scene) -> None:
+    """A first view (no prior) goes to the estimator with the tracker's static parts."""
+    from goalscene.domain.types import ObjectEstimate, SceneEstimate
+    from goalscene.execution.tracking import BeliefTracker
+    from goalscene.perception.plugin import PoseEstimator
+
+    class Recording(PoseEstimator):
+        needs_models = False
+
+        def __init__(self) -> None:
+            self.seen: list = []
+
+        def _estimate(self, frame, names, rng, progress):
+            self.seen.append(None)
+            return self.answer(frame, names)
+
+        def _estimate_static(self, frame, names, rng, progress, static):
+            self.seen.append(static)
+            return self.answer(frame, names)
+
+        def answer(self, frame, names):
+            T = frame.ground_truth["block"]
+            obj = ObjectEstimate("block", T, frame.T_world_camera @ T, 0.0, 0.0)
+            return SceneEstimate((obj,), frame.T_world_camera, 0.0)
+
+    frame, static, _ = bin_scene
+    est = Recording()
+    geometry = Geometry(ShapeKind.BOX, (0.05, 0.05, 0.05))
+    BeliefTracker(est, static, {"block": geometry}).estimate(frame, ["block"], np.random.default_rng(0))
+    assert est.seen == [static]
