@@ -142,8 +142,13 @@ def _eval_bop(args) -> int:
     est = estimator_from_args(args)
     bar = tqdm(total=len(targets), desc="images", unit="image", file=sys.stderr, disable=args.quiet, position=0)
 
+    cut: list[str] = []  # the images whose estimate the time budget cut
+
     def run(frame, names, label):
-        return run_estimator(est, frame, names, args.seed, args.quiet, label, position=1)
+        estimate = run_estimator(est, frame, names, args.seed, args.quiet, label, position=1)
+        if budget_cut(est):
+            cut.append(label)
+        return estimate
 
     def progress(done: int, total: int, label: str) -> None:
         bar.total = total
@@ -157,6 +162,8 @@ def _eval_bop(args) -> int:
     if args.csv is not None:
         write_bop_csv(args.csv, result.results)
     print(f"{result.images} images, {len(result.results)} estimates" + (f", written to {args.csv}" if args.csv else ""))
+    if cut:
+        print(f"cut by the time budget: {len(cut)} of {result.images} images")
     if result.errors:
         print(format_bop_summary(list(result.errors)))
     else:

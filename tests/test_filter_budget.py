@@ -217,3 +217,33 @@ def test_the_estimator_counts_its_set_up_in_the_budget(scene):
     e = est.estimate(f, names, np.random.default_rng(0))
     assert est.last_result is not None and est.last_result.cut in ("joint", "moves")
     assert [o.name for o in e.objects] == names and len(e.trace) < 40
+
+
+def test_perceive_says_the_budget_cut_it_in_the_json_and_on_stdout(frame_dir, tmp_path, capsys, monkeypatch):
+    import json
+
+    from goalscene.perception import cmd_perceive
+
+    folder, f = frame_dir
+    names = list(f.ground_truth)
+    gt = np.stack([f.ground_truth[n].matrix for n in names])
+    clock = FakeClock()
+
+    def fake_estimator(args):  # the command's estimator, on the fake clock, with the command's budget
+        options = {"particles": 40, "iterations": 40, "budget": args.budget}
+        return ParticleFilterEstimator(scorer=_timed_scorer(gt, clock), clock=clock, **options)
+
+    monkeypatch.setattr(cmd_perceive, "estimator_from_args", fake_estimator)
+    out = tmp_path / "e.json"
+    assert main(["perceive", str(folder), "--objects", *names, "--out", str(out), "--budget", "14.5", "--quiet"]) == 0
+    assert json.loads(out.read_text())["budget"] == {"seconds": 14.5, "cut": "search"}
+    assert "cut by the 14.5 s budget in the search stage" in capsys.readouterr().out
+
+
+def test_eval_pose_counts_the_frames_the_budget_cut():
+    from goalscene.perception.cmd_eval import format_table
+
+    row = {"frame": "a", "object": "x", "add": 0.001, "add_s": 0.001, "ok": True, "seconds": 1.0, "cut": ""}
+    rows = [row, {**row, "object": "y"}, {**row, "frame": "b", "cut": "moves"}]
+    assert "cut by the time budget: 1 of 2 frames" in format_table(rows)
+    assert "cut by" not in format_table(rows[:2])
