@@ -3,6 +3,7 @@ scorer computed by hand on a fake clock that advances one second per scoring cal
 where does not depend on this machine's speed."""
 
 import math
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -11,7 +12,8 @@ from goalscene.cli import main
 from goalscene.domain.errors import PerceptionBudgetError
 from goalscene.domain.rotations import rotation_angle
 from goalscene.perception.filter import FilterParams, ParticleFilter, ParticleFilterEstimator
-from goalscene.perception.filter.budget import MAX_BUDGET, Deadline, WorkMeter
+from goalscene.perception.filter import filter as filter_module
+from goalscene.perception.filter.budget import MAX_BUDGET, Deadline, WorkMeter, work_plan
 from goalscene.perception.frames import load_meshes, write_frame
 from goalscene.perception.synthetic import PRIMESENSE, synthetic_frame
 
@@ -52,7 +54,7 @@ def _timed_scorer(gt: np.ndarray, clock: FakeClock):
 
 def _run(scene, budget, iterations=40, **params):
     """A filter run on the fake clock: (result, clock, ground truth, progress calls as (done,
-    total, stage, fake seconds))."""
+    total, stage, fake seconds), the run's WorkMeter)."""
     f, names, meshes = scene
     gt = np.stack([f.ground_truth[n].matrix for n in names])
     clock = FakeClock()
@@ -63,7 +65,16 @@ def _run(scene, budget, iterations=40, **params):
 
     p = FilterParams(particles=40, iterations=iterations, **params)
     pf = ParticleFilter(meshes, names, f, np.random.default_rng(0), p, scorer=_timed_scorer(gt, clock))
-    return pf.run(progress, deadline=Deadline(budget, clock)), clock, gt, calls
+    meters = []
+
+    class Recorded(WorkMeter):
+        def __init__(self, *a, **k):
+            super().__init__(*a, **k)
+            meters.append(self)
+
+    with mock.patch.object(filter_module, "WorkMeter", Recorded):
+        res = pf.run(progress, deadline=Deadline(budget, clock))
+    return res, clock, gt, calls, meters[0]
 
 
 @pytest.fixture(scope="module")
@@ -77,12 +88,15 @@ def cut30(scene):
 
 
 def test_without_a_budget_every_stage_runs(full):
-    res, _, _, _ = full
+    res, _, _, _, meter = full
     assert res.cut == "" and len(res.trace) == 40 + 1  # every iteration, then the refinement
+    # the plan the progress is costed on is the work the run did, piece for piece
+    plan, _ = work_plan(FilterParams(particles=40, iterations=40), 2, 20)
+    assert dict(meter.count) == {k: n for k, n in plan.items() if n} and not +meter.remaining
 
 
 def test_a_budget_spent_in_the_joint_stage_returns_the_best_scene_so_far(full, cut30):
-    res, clock, gt, _ = cut30
+    res, clock, gt, _, _ = cut30
     assert res.cut in ("joint", "moves") and np.isfinite(res.score)
     assert 20 < len(res.trace) < 40  # the search ran (20 iterations), the joint stage did not end
     assert clock.now <= 30.0 + 40  # stopped at a check after the deadline: one stage's step at most
@@ -99,14 +113,14 @@ def test_a_budget_spent_before_every_object_is_placed_is_an_error(scene):
 
 def test_a_budget_spent_in_the_last_objects_search_still_gives_a_whole_scene(scene):
     # object 1: multi-start, 10 iterations, injection (12 s); object 2's multi-start at 13 s
-    res, clock, _, _ = _run(scene, 14.5)
+    res, clock, _, _, _ = _run(scene, 14.5)
     assert res.cut == "search" and np.isfinite(res.score) and len(res.trace) < 20
     assert np.all(res.T_camera_objects[:, 0, 3] < 10)
 
 
 @pytest.mark.parametrize("which", ["full", "cut30"])
 def test_progress_covers_every_stage_and_reaches_its_total_once_at_the_end(request, which):
-    _, _, _, calls = request.getfixturevalue(which)
+    _, _, _, calls, _ = request.getfixturevalue(which)
     done = [c[0] for c in calls]
     assert all(0 <= d <= t for d, t, _, _ in calls) and np.all(np.diff(done) >= 0)
     assert [d == t for d, t, _, _ in calls].count(True) == 1 and calls[-1][0] == calls[-1][1]
@@ -120,7 +134,7 @@ def test_progress_covers_every_stage_and_reaches_its_total_once_at_the_end(reque
 def test_the_time_estimate_is_honest_once_each_kind_of_work_has_run(full):
     """After the first round of global moves, every report's done/total is the elapsed share of
     the whole run's (fake) seconds within 15 %: the bar's extrapolated time left is honest."""
-    _, clock, _, calls = full
+    _, clock, _, calls, _ = full
     stages = [c[2] for c in calls]
     i = stages.index("moves")
     while stages[i] == "moves":  # past the first round of moves

@@ -37,6 +37,12 @@ def object_rows(K: int, objects: Sequence[int], sizes: Sequence[int]) -> np.ndar
     return mask
 
 
+def joint_chunks(n_iter: int) -> int:
+    """The joint stage's chunks for `n_iter` iterations (1 to 4; the global moves follow the first
+    and the last)."""
+    return max(1, min(4, n_iter // 10))
+
+
 def annealed_lambda(lw: np.ndarray, target: float) -> float:
     """The annealed lambda_r of log-likelihoods lw (P,): the largest scale with ESS >= target (a
     fraction of the particles), searched in log space on three nested 17-point grids (all ESS of

@@ -14,8 +14,12 @@ import math
 import time
 from collections import Counter
 from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING
 
 from goalscene.perception.plugin import Progress
+
+if TYPE_CHECKING:
+    from goalscene.perception.filter.params import FilterParams
 
 Clock = Callable[[], float]
 """Seconds on a monotonic clock (default `time.monotonic`; tests pass a fake one)."""
@@ -48,6 +52,30 @@ def check_budget(seconds: float | None) -> None:
         return
     if not (isinstance(seconds, (int, float)) and math.isfinite(seconds) and 0 < seconds <= MAX_BUDGET):
         raise ValueError(f"the budget must be a number of seconds in (0, {MAX_BUDGET:.0f}], got {seconds!r}")
+
+
+def work_plan(p: FilterParams, K: int, n_search: int) -> tuple[dict[str, int], dict[str, float]]:
+    """The pieces of work of each kind a filter run (`ParticleFilter.run`) with settings `p`, K
+    objects and `n_search` search iterations does, and their prior costs in iterations, the global
+    moves' scaled by the number of objects and pairs (`WorkMeter`'s plan and priors)."""
+    from goalscene.perception.filter.annealing import joint_chunks
+
+    chunks = joint_chunks(p.iterations - n_search)
+    rounds = 2 if chunks > 1 else 1  # the global moves follow the joint stage's first and last chunks
+    pairs = K * (K - 1) // 2
+    plan = {
+        "iteration": p.iterations,
+        "multistart": K if n_search else 0,
+        "inject": (K if n_search else 0) + chunks,
+        "swaps": rounds if p.swaps and K > 1 else 0,
+        "exchange": rounds if p.exchange else 0,
+        "replace": rounds if p.replace and K > 1 else 0,
+        "replace-pairs": 1 if p.replace and K > 1 else 0,
+        "refine": 1 if p.refine_top > 0 else 0,
+    }
+    # in a multi-start's 30 units, as measured on YCB-Video 000001 on the CPU (bench/NOTES.md)
+    priors = {"swaps": 10.0 * pairs, "exchange": 10.0 * (pairs + K), "replace": 15.0 * K, "replace-pairs": 40.0 * K}
+    return plan, priors
 
 
 class Deadline:

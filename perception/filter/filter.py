@@ -24,10 +24,11 @@ from goalscene.perception.filter.annealing import (
     annealed_lambda,
     beam_select,
     groups,
+    joint_chunks,
     object_rows,
     spans,
 )
-from goalscene.perception.filter.budget import Deadline, WorkMeter
+from goalscene.perception.filter.budget import Deadline, WorkMeter, work_plan
 from goalscene.perception.filter.constraints import ConstraintKernel, constrain, table_tolerance, violation_reference
 from goalscene.perception.filter.foreground import explain_away, find_foreground, start_points
 from goalscene.perception.filter.params import PARK, FilterParams, Hypothesis, Scorer, parked
@@ -314,7 +315,7 @@ class ParticleFilter:
         p = self.params
         K, N = len(self.names), p.iterations
         n_search = int(round(N * p.search_fraction)) if K > 1 else 0
-        plan, priors = self.work_plan(n_search)
+        plan, priors = work_plan(p, K, n_search)
         meter = WorkMeter(progress, plan, deadline if deadline is not None else Deadline(p.budget), priors=priors)
         trace: list[float] = []
         if n_search:
@@ -334,27 +335,6 @@ class ParticleFilter:
         T_best = np.array(best.poses)
         seconds = time.perf_counter() - t0
         return FilterResult(T_best, best.score, tuple(trace), T, weights, self.plane, seconds, stages, meter.cut)
-
-    def work_plan(self, n_search: int) -> tuple[dict[str, int], dict[str, float]]:
-        """The pieces of work of each kind a run with `n_search` search iterations does, and their
-        prior costs in iterations scaled by the number of objects (`budget.WorkMeter`'s plan and
-        priors)."""
-        p, K = self.params, len(self.names)
-        calls = 2 if joint_chunks(p.iterations - n_search) > 1 else 1  # the global moves' rounds
-        pairs = K * (K - 1) // 2
-        plan = {
-            "iteration": p.iterations,
-            "multistart": K if n_search else 0,
-            "inject": (K if n_search else 0) + joint_chunks(p.iterations - n_search),
-            "swaps": calls if p.swaps and K > 1 else 0,
-            "exchange": calls if p.exchange else 0,
-            "replace": calls if p.replace and K > 1 else 0,
-            "replace-pairs": 1 if p.replace and K > 1 else 0,
-            "refine": 1 if p.refine_top > 0 else 0,
-        }
-        # in a multi-start's 30 units; as measured on YCB-Video 000001 on the CPU (bench/NOTES.md)
-        priors = {"swaps": 10.0 * pairs, "exchange": 10.0 * (pairs + K), "replace": 15.0 * K, "replace-pairs": 40.0 * K}
-        return plan, priors
 
     def parked_scene(self) -> np.ndarray:
         """A scene (K, 4, 4) with every object parked out of view (1 m deep, 10 m apart)."""
@@ -480,12 +460,6 @@ class ParticleFilter:
         if p.exchange or p.replace:
             _put_best(T, lw, best)
         return best
-
-
-def joint_chunks(n_iter: int) -> int:
-    """The joint stage's chunks for `n_iter` iterations (1 to 4; the global moves follow the first
-    and the last)."""
-    return max(1, min(4, n_iter // 10))
 
 
 def _put_best(T: np.ndarray, lw: np.ndarray, best: Hypothesis) -> None:
