@@ -6,8 +6,10 @@
 
 Prints one row per run (scene, seed, success, actions, replans, grasp retries, perception s,
 total s; the first estimate's seconds and the median re-perception's; the largest position error
-[mm] of the first estimate and of the later ones against the simulator's truth) and the success rate; `--csv` appends the rows to a file (bench/results/). Each run's
-folder goes under `--runs` (default: a temporary directory, removed).
+[mm] of the first estimate and of the later ones against the simulator's truth) and the success
+rate; `--csv` appends the rows to a file (bench/results/) with the estimator, device, machine and
+code version (the commit, "+changes" for a working tree that differs from it). Each run's folder
+goes under `--runs` (default: a temporary directory, removed).
 """
 
 from __future__ import annotations
@@ -66,6 +68,18 @@ def estimate_errors(run_dir: Path) -> tuple[float, float]:
     return first, (max(later) if later else float("nan"))
 
 
+def code_version() -> str:
+    """The checkout's commit, '+changes' when the working tree differs from it ('' outside git)."""
+    import subprocess
+
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True)
+    except (OSError, subprocess.CalledProcessError):
+        return ""
+    return head.stdout.strip() + ("+changes" if dirty.stdout.strip() else "")
+
+
 def row(result, seed: int, run_dir: Path) -> dict:
     import numpy as np
 
@@ -112,6 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     runs = Path(args.runs) if args.runs else Path(tmp.name)  # type: ignore[union-attr]
     stamp = time.strftime("%Y-%m-%dT%H:%M:%S")
     machine = f"{platform.node()} {platform.processor() or platform.machine()}"
+    code = code_version()
     print(" ".join(f"{c:>12}" for c in COLUMNS[:-1]) + "  reason", flush=True)
     rows = []
     for scene in scenes:
@@ -130,13 +145,13 @@ def main(argv: list[str] | None = None) -> int:
     ok = sum(r["success"] for r in rows)
     print(
         f"# {ok}/{len(rows)} runs reached the goal ({100 * ok / max(1, len(rows)):.0f} %); estimator "
-        f"{args.estimator} {options or ''} on {args.device}; {machine}; {stamp}"
+        f"{args.estimator} {options or ''} on {args.device}; {machine}; code {code or '?'}; {stamp}"
     )
     if args.csv:
         path = Path(args.csv)
         new = not path.exists()
         with path.open("a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=[*COLUMNS, "estimator", "device", "machine", "stamp"])
+            w = csv.DictWriter(f, fieldnames=[*COLUMNS, "estimator", "device", "machine", "code", "stamp"])
             if new:
                 w.writeheader()
             for r in rows:
@@ -146,6 +161,7 @@ def main(argv: list[str] | None = None) -> int:
                         "estimator": f"{args.estimator} {options or ''}".strip(),
                         "device": args.device,
                         "machine": machine,
+                        "code": code,
                         "stamp": stamp,
                     }
                 )
