@@ -12,6 +12,11 @@ minima, e.g. a flat box seen face-on slides in its plane).
 
     .venv/bin/python -m bench.icp --device cuda:0
     .venv/bin/python -m bench.icp --device cpu --batches 1 4
+    .venv/bin/python -m bench.icp --device cpu --rough --batches 150 --iterations 10 --max-points 1500
+
+`--rough`: the multi-start's fits instead: one object per scene in a random orientation and 1 cm
+off, the others at the truth and fixed (a per-scene movable mask); "truth" then still counts every
+object (most of the rough ones do not reach the truth: the multi-start scores them after).
 """
 
 from __future__ import annotations
@@ -89,6 +94,20 @@ class DeviceNearest:
         return np.where(j < len(points), np.sqrt(d2.numpy().astype(np.float64)), np.inf), j
 
 
+def rough(T: np.ndarray, rng: np.random.Generator, B: int) -> tuple[np.ndarray, np.ndarray]:
+    """B copies of T (K, 4, 4), one object each (a (B, K) movable mask) turned at random and 1 cm off."""
+    from goalscene.domain.rotations import random_rotations
+
+    K = len(T)
+    k = rng.integers(K, size=B)
+    out = np.repeat(T[None], B, axis=0)
+    out[np.arange(B), k, :3, :3] = random_rotations(B, rng)
+    out[np.arange(B), k, :3, 3] += rng.normal(size=(B, 3)) * 0.01
+    mask = np.zeros((B, K), dtype=bool)
+    mask[np.arange(B), k] = True
+    return out, mask
+
+
 class PerScene:
     """`ParticleFilter.icp`'s loop, one scene (K, 4, 4) per call, with the same observed points:
     `icp_reference` with the old correspondence search (the device kernel on CUDA, else a KD-tree)."""
@@ -97,8 +116,8 @@ class PerScene:
         self.shapes, self.obs = (pts, nrm, np.asarray(radii)), obs
         self.nearest = DeviceNearest(device) if device.startswith("cuda") else _kd_nearest
 
-    def __call__(self, T: np.ndarray, n_it: int, max_distance: float = 0.02) -> np.ndarray:
-        return icp_reference(*self.shapes, self.obs, T, n_it, max_distance, nearest=self.nearest)
+    def __call__(self, T: np.ndarray, n_it: int, max_distance: float = 0.02, movable=None) -> np.ndarray:
+        return icp_reference(*self.shapes, self.obs, T, n_it, max_distance, movable=movable, nearest=self.nearest)
 
 
 def _kd_nearest(points: np.ndarray, query: np.ndarray, max_distance: float) -> tuple[np.ndarray, np.ndarray]:
@@ -137,10 +156,12 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--backends", nargs="+", default=None, help="warp and/or kdtree (default: the device's)")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--rough", action="store_true", help="one object per scene rough and movable (multi-start fits)")
+    ap.add_argument("--max-points", type=int, default=4000, help="observed points kept (strided)")
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
     pts, nrm, radii, obs, T_true = scene(rng, args.objects, args.samples, args.observed)
-    obs = obs[:: subsample_stride(len(obs), 4000)]  # the same points for both
+    obs = obs[:: subsample_stride(len(obs), args.max_points)]  # the same points for both
     backends = args.backends or ["warp" if args.device.startswith("cuda") else "kdtree"]
     print(
         f"device {args.device}, K={args.objects}, {args.samples} samples/object, {len(obs)} observed points, "
@@ -152,11 +173,17 @@ def main(argv: list[str] | None = None) -> None:
         f"{'B':>4} {'version':>16} {'ms/call':>10} {'ms/scene':>10} {'vs per-scene mm/deg':>20} {'truth med/max mm':>17}"
     )
     for B in args.batches:
-        T0 = perturb(T_true, rng, B)
-        ms, ref = _time(lambda T0=T0: np.stack([old(T, args.iterations) for T in T0]), args.repeat)
+        T0, mask = rough(T_true, rng, B) if args.rough else (perturb(T_true, rng, B), None)
+        movs = [None if mask is None else np.flatnonzero(m) for m in (mask if mask is not None else [None] * B)]
+        ms, ref = _time(
+            lambda T0=T0, movs=movs: np.stack([old(T, args.iterations, movable=m) for T, m in zip(T0, movs)]),
+            args.repeat,
+        )
         print(f"{B:>4} {'per-scene':>16} {ms:>10.2f} {ms / B:>10.2f} {'':>20} {_truth(ref, T_true):>17}")
         for name, icp in icps.items():
-            ms, out = _time(lambda icp=icp, T0=T0: icp(T0, iterations=args.iterations), args.repeat)
+            ms, out = _time(
+                lambda icp=icp, T0=T0, mask=mask: icp(T0, iterations=args.iterations, movable=mask), args.repeat
+            )
             dt, dr = _err(out, ref)
             print(
                 f"{B:>4} {'batched ' + name:>16} {ms:>10.2f} {ms / B:>10.2f} {f'{dt * 1e3:.3f} / {dr:.3f}':>20} "

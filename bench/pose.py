@@ -24,8 +24,7 @@ from pathlib import Path
 import numpy as np
 
 YCBV = Path(__file__).resolve().parents[1] / "data" / "ycbv" / "000001"  # vendored in the repository
-CPU_CONFIGS = ((100, 150),)
-GPU_CONFIGS = ((625, 400), (300, 200), (200, 120), (100, 80))
+GPU_CONFIGS = ((625, 400), (300, 200), (200, 120), (100, 80), (100, 60))  # on the CPU: the device's defaults
 
 
 def _machine(device: str) -> str:
@@ -145,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
         action="append",
         default=None,
         metavar="PxN",
-        help="particles x iterations, e.g. 625x400 (repeatable; default: a sweep per device)",
+        help="particles x iterations, e.g. 625x400 (repeatable; default: a sweep on a GPU, the CPU's defaults)",
     )
     ap.add_argument(
         "--resolution", type=float, default=None, help="likelihood image scale (default: auto, ~140 px focal)"
@@ -196,7 +195,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.config:
         configs = [tuple(int(x) for x in c.lower().split("x")) for c in args.config]
     else:
-        configs = GPU_CONFIGS if args.device.startswith("cuda") else CPU_CONFIGS
+        from goalscene.perception.filter.params import FilterParams
+
+        cpu = FilterParams.for_device("cpu")  # its other fields (beam, ...) apply on the CPU whatever the config
+        configs = GPU_CONFIGS if args.device.startswith("cuda") else ((cpu.particles, cpu.iterations),)
 
     label0, f0 = frames[0]
     names0 = list(f0.ground_truth)
