@@ -11,6 +11,7 @@ extrapolation is an honest time estimate; with a budget, the bar also runs again
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from collections import Counter
 from collections.abc import Callable, Mapping
@@ -50,7 +51,8 @@ def check_budget(seconds: float | None) -> None:
     """ValueError unless `seconds` is None (no budget) or a finite number in (0, MAX_BUDGET] [s]."""
     if seconds is None:
         return
-    if not (isinstance(seconds, (int, float)) and math.isfinite(seconds) and 0 < seconds <= MAX_BUDGET):
+    real = isinstance(seconds, numbers.Real) and not isinstance(seconds, bool)
+    if not (real and math.isfinite(seconds) and 0 < seconds <= MAX_BUDGET):
         raise ValueError(f"the budget must be a number of seconds in (0, {MAX_BUDGET:.0f}], got {seconds!r}")
 
 
