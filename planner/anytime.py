@@ -62,18 +62,18 @@ class AnytimePlans:
                 if None not in steps and improver.offer(steps):  # type: ignore[arg-type]
                     self._take(improver)
 
-    def work(self, seconds: float) -> None:
-        """Look for new plans, then improve the best for about `seconds` [s] (or sleep as long)."""
+    def work(self, seconds: float, share: float = 1.0) -> None:
+        """Look for new plans, then improve the best for about `share` x `seconds` and sleep the
+        rest of `seconds` [s]."""
         end = time.perf_counter() + seconds
         self.update()
         improver = self._improver
-        if improver is None or improver.done:
-            time.sleep(max(0.0, end - time.perf_counter()))
-            return
-        before = improver.best
-        improver.work(max(0.0, end - time.perf_counter()))
-        if improver.best is not before:
-            self._take(improver)
+        if improver is not None and not improver.done:
+            before = improver.best
+            improver.work(max(0.0, share * (end - time.perf_counter())))
+            if improver.best is not before:
+                self._take(improver)
+        time.sleep(max(0.0, end - time.perf_counter()))
 
     @property
     def proven_optimal(self) -> bool:

@@ -29,6 +29,9 @@ from goalscene.planner.planfile import parse_plan
 from goalscene.planner.supervise import Deadline, Supervised, kill_tree
 
 POLL = 0.1  # [s] how often an anytime search's plans are looked at
+# The share of each look at the search spent improving plans (planner.anytime): on a loaded
+# machine the improver slows the search, whose later plans gain more than it does.
+IMPROVER_SHARE = 0.5
 VALIDATION_MARGIN = 0.5  # [s] an anytime search stops this long before the deadline (at most 10 %): merging, validation
 _FD_EXIT = {10: PlanStatus.UNSOLVABLE, 11: PlanStatus.UNSOLVABLE, 12: PlanStatus.UNSOLVABLE}
 _FD_TIMEOUT = {21, 23}  # translator / search out of time (Fast Downward's exit codes)
@@ -159,7 +162,7 @@ class FastDownward(Engine):
         bound = tabletop_lower_bound(task.domain, task.problem)
 
         def between(seconds: float) -> bool:
-            found.work(seconds)
+            found.work(seconds, IMPROVER_SHARE)
             shortest = min((len(p) for p in found.plans()), default=None)
             return shortest is not None and (found.proven_optimal or (bound is not None and shortest <= bound))
 

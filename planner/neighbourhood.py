@@ -108,15 +108,18 @@ def pngs_steps(
     for state, i, nxt in zip(visited, plan, visited[1:]):
         if state not in edges:
             edges[state] = [(i, nxt)]
-    yield
-    return _shortest(task, edges) or plan, not frontier
+    shortest = yield from _shortest(task, edges)
+    return shortest or plan, not frontier
 
 
-def _shortest(task: SASTask, edges: dict[State, list[tuple[int, State]]]) -> list[int] | None:
-    """Breadth-first, the shortest path from the initial state to a goal state along `edges`."""
+def _shortest(task: SASTask, edges: dict[State, list[tuple[int, State]]]) -> Generator[None, None, list[int] | None]:
+    """Breadth-first, the shortest path from the initial state to a goal state along `edges`
+    (yielding every few states)."""
     parent: dict[State, tuple[State, int] | None] = {task.init: None}
     queue = deque([task.init])
     while queue:
+        if len(parent) % _CHECK_EVERY == 0:
+            yield
         state = queue.popleft()
         if task.is_goal(state):
             path = []
