@@ -14,6 +14,9 @@ minima, e.g. a flat box seen face-on slides in its plane).
     .venv/bin/python -m bench.icp --device cpu --batches 1 4
     .venv/bin/python -m bench.icp --device cpu --rough --batches 150 --iterations 10 --max-points 1500
 
+`--compare FILE`: also time another version's SceneICP on the same cases, e.g. the one before a change:
+`git show REV:perception/icp.py > /tmp/icp_old.py`, then `--compare /tmp/icp_old.py`.
+
 `--rough`: the multi-start's fits instead: one object per scene in a random orientation and 1 cm
 off, the others at the truth and fixed (a per-scene movable mask); "truth" then still counts every
 object (most of the rough ones do not reach the truth: the multi-start scores them after).
@@ -145,6 +148,18 @@ def _err(Ta: np.ndarray, Tb: np.ndarray) -> tuple[float, float]:
     return float(dt), float(np.degrees(np.arccos(np.clip(c, -1, 1)).max()))
 
 
+def _load(path: str):
+    """The module of an icp.py file, e.g. `git show REV:perception/icp.py > FILE` (its imports from
+    goalscene resolve to this tree)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("icp_compared", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--device", default="cpu")
@@ -158,6 +173,13 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--rough", action="store_true", help="one object per scene rough and movable (multi-start fits)")
     ap.add_argument("--max-points", type=int, default=4000, help="observed points kept (strided)")
+    ap.add_argument(
+        "--compare",
+        type=str,
+        default=None,
+        metavar="FILE",
+        help="also the SceneICP of another icp.py (e.g. an old one)",
+    )
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
     pts, nrm, radii, obs, T_true = scene(rng, args.objects, args.samples, args.observed)
@@ -169,6 +191,9 @@ def main(argv: list[str] | None = None) -> None:
     )
     old = PerScene(pts, nrm, radii, obs, args.device)
     icps = {b: SceneICP(pts, nrm, radii, obs, device=args.device, backend=b) for b in backends}
+    if args.compare:
+        other = _load(args.compare)
+        icps.update({f"{b} (file)": other.SceneICP(pts, nrm, radii, obs, args.device, backend=b) for b in backends})
     print(
         f"{'B':>4} {'version':>16} {'ms/call':>10} {'ms/scene':>10} {'vs per-scene mm/deg':>20} {'truth med/max mm':>17}"
     )
