@@ -151,19 +151,19 @@ class KDTreeICP:
             best_d, best_k, best_j = np.full(len(pb), np.inf), np.full(len(pb), -1), np.full(len(pb), -1)
         else:
             best_d, best_k, best_j = (a.copy() for a in start)
-        obs = self.observed[pi]
         for k in range(T.shape[1]):
-            t = T[pb, k, :3, 3]
-            sel = which[pb, k] & (np.linalg.norm(obs - t, axis=1) - self.radii[k] < dmax)
-            rows = np.flatnonzero(sel)
-            if rows.size == 0:
-                continue
+            rows = np.flatnonzero(which[pb, k])
+            o, t = self.observed[pi[rows]], T[pb[rows], k, :3, 3]
+            reach = np.einsum("ij,ij->i", o - t, o - t) < (self.radii[k] + dmax) ** 2  # its bounding sphere
+            rows, o, t = rows[reach], o[reach], t[reach]
             R = T[pb[rows], k, :3, :3]
-            q = np.einsum("pi,pij->pj", obs[rows] - t[rows], R)  # R^T (o - t): model frame
+            q = np.einsum("pi,pij->pj", o - t, R)  # R^T (o - t): model frame
             gap = np.maximum(np.maximum(self.lo[k] - q, q - self.hi[k]), 0.0)  # to the samples' box
             inside = np.einsum("ij,ij->i", gap, gap) < dmax * dmax
-            rows, q, R = rows[inside], q[inside], R[inside]
-            u = np.einsum("pji,pj->pi", R, t[rows])  # R^T t: the facing test's offset
+            rows, q, R, t = rows[inside], q[inside], R[inside], t[inside]
+            if rows.size == 0:
+                continue
+            u = np.einsum("pji,pj->pi", R, t)  # R^T t: the facing test's offset
             d, j = self._nearest_facing(k, q, u, pb[rows], dmax)
             better = d < best_d[rows]
             rows, d, j = rows[better], d[better], j[better]
