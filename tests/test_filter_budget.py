@@ -92,6 +92,8 @@ def test_without_a_budget_every_stage_runs(full):
     assert res.cut == "" and len(res.trace) == 40 + 1  # every iteration, then the refinement
     # the plan the progress is costed on is the work the run did, piece for piece
     plan, _ = work_plan(FilterParams(particles=40, iterations=40), 2, 20)
+    jobs = meter.count.pop("multistart")
+    assert 2 <= jobs <= plan.pop("multistart")  # a job per kept partial scene: at most the beam's
     assert dict(meter.count) == {k: n for k, n in plan.items() if n} and not +meter.remaining
 
 
@@ -157,7 +159,7 @@ def test_the_work_meter_on_a_plan_it_can_count():
     for _ in range(10):
         clock.tick(1.0)
         m.done("iteration", 0.0, "joint")
-    assert calls[-1] == (10, 15)  # the refinement's prior: 5 iterations
+    assert calls[-1] == (10, 16)  # the refinement's prior: 6 iterations
     clock.tick(10.0)
     m.done("refine", 0.0, "refine")
     m.finish(0.0, "done")

@@ -34,13 +34,13 @@ MAX_BUDGET = 86400.0
 # "exchange", "replace" (leave-one-out) and "replace-pairs" (leave-two-out).
 PRIOR_UNITS = {
     "iteration": 1.0,
-    "multistart": 30.0,
-    "inject": 5.0,
-    "swaps": 10.0,
-    "exchange": 20.0,
-    "replace": 30.0,
-    "replace-pairs": 60.0,
-    "refine": 5.0,
+    "multistart": 30.0,  # one job of a multi-start (one kept partial scene's)
+    "inject": 12.0,
+    "swaps": 30.0,
+    "exchange": 60.0,
+    "replace": 60.0,
+    "replace-pairs": 130.0,
+    "refine": 6.0,
 }
 # Where a kind has not run yet, the kind whose measured rate (seconds per prior unit) stands in for
 # it: ICP and multi-start work is like a multi-start.
@@ -65,9 +65,10 @@ def work_plan(p: FilterParams, K: int, n_search: int) -> tuple[dict[str, int], d
     chunks = joint_chunks(p.iterations - n_search)
     rounds = 2 if chunks > 1 else 1  # the global moves follow the joint stage's first and last chunks
     pairs = K * (K - 1) // 2
+    beam = max(1, min(p.beam, p.particles // 8))  # as ParticleFilter.search keeps them
     plan = {
         "iteration": p.iterations,
-        "multistart": K if n_search else 0,
+        "multistart": 1 + (K - 1) * beam if n_search else 0,  # jobs: at most one per kept partial scene
         "inject": (K if n_search else 0) + chunks,
         "swaps": rounds if p.swaps and K > 1 else 0,
         "exchange": rounds if p.exchange else 0,
@@ -75,8 +76,8 @@ def work_plan(p: FilterParams, K: int, n_search: int) -> tuple[dict[str, int], d
         "replace-pairs": 1 if p.replace and K > 1 else 0,
         "refine": 1 if p.refine_top > 0 else 0,
     }
-    # in a multi-start's 30 units, as measured on YCB-Video 000001 on the CPU (bench/NOTES.md)
-    priors = {"swaps": 10.0 * pairs, "exchange": 10.0 * (pairs + K), "replace": 15.0 * K, "replace-pairs": 40.0 * K}
+    # in a multi-start job's 30 units, as measured on YCB-Video 000001 on the CPU (bench/NOTES.md)
+    priors = {"swaps": 27.0 * pairs, "exchange": 33.0 * (pairs + K), "replace": 57.0 * K, "replace-pairs": 129.0 * K}
     return plan, priors
 
 
@@ -173,15 +174,18 @@ class WorkMeter:
         units = sum(self.count[k] * self.priors[k] for k in self.count)
         return sum(self.spent.values()) / units if units > 0 else None
 
-    def done(self, kind: str, score: float, stage: str) -> None:
-        """Close one piece of `kind` (in `stage`, best score so far `score`) and report."""
+    def done(self, kind: str, score: float, stage: str, pieces: int = 1) -> None:
+        """Close `pieces` pieces of `kind` (in `stage`, best score so far `score`) and report."""
         now = self.clock()
         self.spent[kind] = self.spent.get(kind, 0.0) + max(0.0, now - self.last)
-        self.count[kind] += 1
+        self.count[kind] += pieces
         self.last = now
-        if self.remaining[kind] > 0:
-            self.remaining[kind] -= 1
+        self.remaining[kind] = max(0, self.remaining[kind] - pieces)
         self._report(score, stage)
+
+    def drop(self, kind: str) -> None:
+        """Forget the planned pieces of `kind` left: they will not run (the plan counted the most)."""
+        self.remaining.pop(kind, None)
 
     def predicted(self) -> tuple[float, float]:
         """(spent, remaining) seconds of the run as now predicted."""

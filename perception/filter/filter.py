@@ -363,7 +363,7 @@ class ParticleFilter:
             if step and meter.out_of_time("search"):
                 raise self.budget_error(meter, step)
             out = self.multistarts([Job(k, b.poses, p.oversample * P // len(bests), placed) for b in bests])
-            meter.done("multistart", max(float(np.max(c.scores)) for c in out), "search")
+            meter.done("multistart", max(float(np.max(c.scores)) for c in out), "search", pieces=len(bests))
             parents = [np.full(len(c.scores), g) for g, c in enumerate(out)]
             bests, T, lw, src = beam_select(
                 np.concatenate([c.scenes for c in out]),
@@ -382,6 +382,7 @@ class ParticleFilter:
             if not meter.out_of_time("search"):
                 T, lw, bests = self.inject_refined(T, lw, bests, [k])
                 meter.done("inject", max(b.score for b in bests), "search")
+        meter.drop("multistart")  # fewer distinct partial scenes kept than the beam's
         return T, lw, max(bests, key=lambda b: b.score)
 
     def budget_error(self, meter: WorkMeter, placed: int) -> PerceptionBudgetError:
