@@ -97,7 +97,9 @@ def add_estimator_options(p: argparse.ArgumentParser) -> None:
         metavar="SECONDS",
         help="time budget of each estimate [s], set-up included, at most 86400 (default: none): an anytime "
         "estimate, the best whole-scene hypothesis found when it is spent (the filter stops at its next "
-        "check); exit 16 if it is spent before every object has been placed once",
+        "check and starts no global move it predicts to end past it); the output says whether and in "
+        "which stage it cut the estimate (perceive's JSON: budget.cut); exit 16 if it is spent before "
+        "every object has been placed once",
     )
     p.add_argument(
         "--seed",
