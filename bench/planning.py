@@ -6,10 +6,11 @@ proves it within its timeout) and against a lower bound (planner.bounds: two act
 object that must move, four for one that must leave its goal support and come back). Timeouts
 are recorded, not dropped; the slow engines (fast-downward-opt, pyperplan) run only up to
 `--slow-up-to` objects (they time out from 15-20 on), rows beyond say `not run`. Besides the
-engines of planner.engines, two variants of the anytime engine measure its parts in the same
-run: `anytime-lama2011` (the engine before plan neighbourhood search and the FF iterations:
-LAMA-2011's iterations, merged moves only) and `anytime-merge-only` (today's search, merged
-moves only). Writes bench/results/planning.csv.
+engines of planner.engines, two variants of the anytime engine run in the same run:
+`anytime-lama2011` (the anytime engine before the FF iterations and action elimination, commit
+ec08512: LAMA-2011's iterations, merged moves only) and `anytime-pngs` (today's engine with plan
+neighbourhood graph search on the best plan while the search runs, half of each look at it).
+Writes bench/results/planning.csv.
 
 `overhead`: wall time of `goalscene plan seed` in fresh processes, this tree against an older
 revision (`--baseline`, a link tree of `git archive`, before or after issue 15's front end),
@@ -41,7 +42,7 @@ ENGINES = (
     "fast-downward",
     "fast-downward-anytime",
     "anytime-lama2011",
-    "anytime-merge-only",
+    "anytime-pngs",
     "fast-downward-opt",
     "pyperplan",
 )
@@ -88,14 +89,14 @@ def _variants() -> dict:
 
     class Lama2011(FastDownwardAnytime):
         name = "anytime-lama2011"
-        neighbourhood = False
+        eliminate = False
         search_options = ("--search", _LAMA_2011)
 
-    class MergeOnly(FastDownwardAnytime):
-        name = "anytime-merge-only"
-        neighbourhood = False
+    class WithNeighbourhood(FastDownwardAnytime):
+        name = "anytime-pngs"
+        neighbourhood = True
 
-    return {e.name: e for e in (Lama2011, MergeOnly)}
+    return {e.name: e for e in (Lama2011, WithNeighbourhood)}
 
 
 def _solve(text: str, name: str, engine: str, timeout: float):

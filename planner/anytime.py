@@ -1,12 +1,13 @@
-"""The anytime engine's plans: each plan Fast Downward writes, shortened, and the shortest of them
-improved further while the search goes on (on the other core).
+"""The anytime engine's plans: each plan Fast Downward writes, shortened, and (optionally) the
+shortest of them improved further while the search goes on.
 
 Every complete plan file (`sas_plan.1`, `.2`, ...) is shortened by `planner.improve.merge_moves`
-(tabletop moves) and offered to a `planner.neighbourhood.Improver` built on Fast Downward's
-translated task (`output.sas`: action elimination, then plan neighbourhood graph search), which
-works on the best plan between looks at the search. Every plan it returns is checked by
-`planner.simulate` before it counts. Domains beyond the simulator (`simulable` False) or tasks
-beyond planner.sas (axioms, conditional effects) get the merged plans only.
+(tabletop moves) and, with `eliminate`, offered to a `planner.neighbourhood.Improver` built on
+Fast Downward's translated task (`output.sas`), which removes the steps it can (action
+elimination). With `neighbourhood` as well, the improver runs plan neighbourhood graph search
+on the best plan between looks at the search (a share of each look). Every plan it returns is
+checked by `planner.simulate` before it counts. Domains beyond the simulator (`simulable`
+False) or tasks beyond planner.sas (axioms, conditional effects) get the merged plans only.
 """
 
 from __future__ import annotations
@@ -36,11 +37,12 @@ def plan_file(path: Path) -> Plan | None:
 class AnytimePlans:
     """The plans of one anytime search in `scratch`, shortened; `work()` between looks."""
 
-    def __init__(self, task: Task, scratch: Path, neighbourhood: bool = True):
+    def __init__(self, task: Task, scratch: Path, eliminate: bool = True, neighbourhood: bool = False):
         self.task, self.scratch = task, scratch
         self.found: dict[str, Plan] = {}  # plan file name -> its plan, merged
         self.improved: Plan | None = None  # the Improver's best, validated
-        self.neighbourhood = neighbourhood and simulable(task.domain, task.problem)
+        self.eliminate = (eliminate or neighbourhood) and simulable(task.domain, task.problem)
+        self.neighbourhood = neighbourhood and self.eliminate
         self._improver: Improver | None = None
         self._sas_read = False
 
@@ -68,7 +70,7 @@ class AnytimePlans:
         end = time.perf_counter() + seconds
         self.update()
         improver = self._improver
-        if improver is not None and not improver.done:
+        if improver is not None and self.neighbourhood and not improver.done:
             before = improver.best
             improver.work(max(0.0, share * (end - time.perf_counter())))
             if improver.best is not before:
@@ -89,7 +91,7 @@ class AnytimePlans:
 
     def _the_improver(self) -> Improver | None:
         """The improver on `output.sas` (written by the translator before the first plan)."""
-        if self.neighbourhood and not self._sas_read:
+        if self.eliminate and not self._sas_read:
             from goalscene.planner.neighbourhood import Improver
             from goalscene.planner.sas import read_sas
 

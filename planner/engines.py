@@ -29,8 +29,8 @@ from goalscene.planner.planfile import parse_plan
 from goalscene.planner.supervise import Deadline, Supervised, kill_tree
 
 POLL = 0.1  # [s] how often an anytime search's plans are looked at
-# The share of each look at the search spent improving plans (planner.anytime): on a loaded
-# machine the improver slows the search, whose later plans gain more than it does.
+# The share of each look at the search spent on plan neighbourhood graph search, where an
+# engine runs it (planner.anytime): on a loaded machine it slows the search.
 IMPROVER_SHARE = 0.5
 VALIDATION_MARGIN = 0.5  # [s] an anytime search stops this long before the deadline (at most 10 %): merging, validation
 _FD_EXIT = {10: PlanStatus.UNSOLVABLE, 11: PlanStatus.UNSOLVABLE, 12: PlanStatus.UNSOLVABLE}
@@ -79,7 +79,8 @@ class Engine(abc.ABC):
     name: str = ""
     optimal: bool = False  # whether its plans are proven shortest (unit costs)
     anytime: bool = False  # whether it improves its plan until the deadline
-    neighbourhood: bool = True  # (anytime) whether plans are improved by planner.neighbourhood too
+    eliminate: bool = True  # (anytime) whether plans lose the steps they can (action elimination)
+    neighbourhood: bool = False  # (anytime) ... and are searched around (plan neighbourhood graph search)
 
     def solve(self, task: Task, deadline: Deadline, meanwhile: Callable[[], None] | None = None) -> PlanResult:
         """Plan for `task` before `deadline`; the returned plan is validated.
@@ -158,7 +159,7 @@ class FastDownward(Engine):
         from goalscene.planner.bounds import tabletop_lower_bound
 
         stop = Deadline(deadline.end - min(VALIDATION_MARGIN, 0.1 * deadline.remaining()))
-        found = AnytimePlans(task, scratch, self.neighbourhood)
+        found = AnytimePlans(task, scratch, self.eliminate, self.neighbourhood)
         bound = tabletop_lower_bound(task.domain, task.problem)
 
         def between(seconds: float) -> bool:
@@ -196,15 +197,17 @@ class FastDownwardOptimal(FastDownward):
 class FastDownwardAnytime(FastDownward):
     """Fast Downward's iterated search: LAMA-first's own search first (so its first plan is
     LAMA-first's), then lazy weighted A* on FF (w = 2, then 1 repeated), each bounded by the best
-    plan so far. Every plan found is shortened (planner.anytime: merged moves, action
-    elimination, plan neighbourhood graph search on the best plan while the search goes on). It
-    stops when the search space is exhausted, at the deadline, or once its plan is proven
-    shortest (as short as planner.bounds' lower bound, or the neighbourhood search saw every
-    reachable state), and returns the shortest plan."""
+    plan so far. Every plan found is shortened (planner.anytime: merged moves, then action
+    elimination). It stops when the search space is exhausted, at the deadline, or once its plan
+    is as short as planner.bounds' lower bound, and returns the shortest plan. Plan
+    neighbourhood graph search (planner.neighbourhood) is off: on the shared 2-core machine it
+    shortened no final plan of bench/planning.py's and cost the search one plan
+    (bench/NOTES.md, "Planner (issue 15)").
+    """
 
     name = "fast-downward-anytime"
     anytime = True
-    options = ("--keep-sas-file",)  # output.sas, the translated task planner.neighbourhood searches
+    options = ("--keep-sas-file",)  # output.sas: the translated task that planner.neighbourhood works on
     search_options = ("--search", _ANYTIME)
 
 

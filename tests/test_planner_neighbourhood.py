@@ -161,3 +161,45 @@ def test_improver_in_slices_matches_one_search_and_proves_a_small_optimum(tmp_pa
         answers.append(improver.best)
         assert improver.optimal and len(improver.best) == optimum
     assert answers[0] == answers[1]
+
+
+def test_anytime_plans_eliminate_the_steps_of_each_plan_file(tmp_path):
+    """stack3's plan with c, which the goal leaves where it is, picked and put back first: one
+    move, which merging moves keeps; action elimination drops it, VAL-valid."""
+    from goalscene.planner import plan_problem
+    from goalscene.planner.anytime import AnytimePlans
+
+    text = (PROBLEMS_DIR / "stack3.pddl").read_text()
+    _translate(text, tmp_path)
+    best = plan_problem("stack3", engine="fast-downward-opt", timeout=60).plan
+    round_trip = (
+        Action("pick", ("fetch", "c", "table", "table-q3")),
+        Action("place", ("fetch", "c", "table", "table-q3")),
+    )
+    padded = Plan(round_trip + best.actions)
+    (tmp_path / "sas_plan.1").write_text(padded.to_text() + f"; cost = {len(padded)} (unit cost)\n")
+    (tmp_path / "sas_plan.2").write_text(padded.to_text())  # still being written: no cost line
+    merged_only = AnytimePlans(_task(text), tmp_path, eliminate=False)
+    merged_only.update()
+    found = AnytimePlans(_task(text), tmp_path)
+    found.update()
+    assert _val_ok(text, padded, tmp_path)
+    assert [len(p) for p in merged_only.plans()] == [len(padded)]
+    assert min(len(p) for p in found.plans()) == len(best) == 4
+    assert all(_val_ok(text, p, tmp_path) for p in found.plans())
+
+
+def test_the_engine_with_neighbourhood_search_proves_a_small_optimum(tmp_path):
+    """The anytime engine with plan neighbourhood graph search on: reverse's state space is
+    searched whole, so it stops early with the optimum, VAL-valid."""
+    from goalscene.planner import load_task
+    from goalscene.planner.engines import FastDownwardAnytime
+    from goalscene.planner.supervise import Deadline
+
+    class WithNeighbourhood(FastDownwardAnytime):
+        neighbourhood = True
+
+    text = (PROBLEMS_DIR / "reverse.pddl").read_text()
+    result = WithNeighbourhood().solve(load_task("reverse"), Deadline.after(20))
+    assert result.plan is not None and len(result.plan) == 6, result.message
+    assert _val_ok(text, result.plan, tmp_path)
