@@ -81,6 +81,11 @@ class Candidates(NamedTuple):
     weights: np.ndarray | None
 
 
+class MoveCut(Exception):
+    """The deadline passed during a global move: raised by `ParticleFilter.score` and `icp` while
+    `global_moves` runs one kind of move under a meter, caught there (that kind's work dropped)."""
+
+
 class ParticleFilter:
     """Scene particle filter over K objects of a frame. Build once per frame, then `run`.
 
@@ -181,15 +186,25 @@ class ParticleFilter:
             return lw
         return constrain(lw, self.violation(T), parts)
 
+    moves_meter: WorkMeter | None = None  # set while a kind of global move runs under a deadline
+
+    def check_moves_deadline(self) -> None:
+        """MoveCut if a global move is running (`moves_meter` set) and its deadline has passed."""
+        if self.moves_meter is not None and self.moves_meter.out_of_time("moves"):
+            raise MoveCut
+
     def score(self, T: np.ndarray, parts: Sequence | None = None) -> np.ndarray:
-        """The constrained log-likelihoods (P,) of scenes T (P, K, 4, 4): one scorer call."""
+        """The constrained log-likelihoods (P,) of scenes T (P, K, 4, 4): one scorer call (first a
+        MoveCut where a global move's deadline has passed: `check_moves_deadline`)."""
+        self.check_moves_deadline()
         return self.constrained(T, self.scorer(T), parts)
 
     def icp(self, T: np.ndarray, iterations: int | None = None, movable=None) -> np.ndarray:
         """Multi-object point-to-plane ICP (`perception.icp.SceneICP`) of scenes T (B, K, 4, 4) or
         one scene (K, 4, 4) to the observed points above the plane: each observed point pulls on
         the nearest camera-facing model point of any object; only the `movable` objects (indices,
-        default all, or per scene a (B, K) bool mask) move. Returns T's shape."""
+        default all, or per scene a (B, K) bool mask) move. Returns T's shape. (MoveCut as `score`.)"""
+        self.check_moves_deadline()
         p = self.params
         n_it = p.icp_iterations if iterations is None else iterations
         return self.scene_icp(T, iterations=n_it, max_distance=p.icp_max_distance, movable=movable)
@@ -442,7 +457,8 @@ class ParticleFilter:
         leave-one-out and (`last`) leave-two-out; after the swaps and after the others, the best so
         far takes the place of the worst of particles T, scores lw (in place). Each kind of move
         is reported to `meter`; one predicted to end past its deadline is skipped
-        (`WorkMeter.affords`)."""
+        (`WorkMeter.affords`), and one still running when it passes is stopped at its next device
+        call, its work dropped (`MoveCut`)."""
         p, K = self.params, len(self.names)
         kinds = [
             ("swaps", p.swaps and K > 1, lambda b: moves.swaps(self, b)),
@@ -453,7 +469,13 @@ class ParticleFilter:
         for kind, enabled, move in kinds:
             if not enabled or (meter is not None and not meter.affords(kind, "moves")):
                 continue
-            best = move(best)
+            self.moves_meter = meter
+            try:
+                best = move(best)
+            except MoveCut:
+                continue
+            finally:
+                self.moves_meter = None
             if kind == "swaps":
                 _put_best(T, lw, best)
             if meter is not None:
