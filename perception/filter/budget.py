@@ -28,10 +28,12 @@ Clock = Callable[[], float]
 MAX_BUDGET = 86400.0
 """The largest budget [s] (a day, as the planner's `--timeout`): beyond it (or inf) is an error."""
 
-# The prior cost of one piece of each kind of work, in filter iterations (roughly as on the CPU; a
-# plan may scale them, e.g. by the number of objects; each kind's own measured seconds replace it
-# once a piece of that kind has run, see `WorkMeter.rate`). The global moves' kinds: "swaps",
-# "exchange", "replace" (leave-one-out) and "replace-pairs" (leave-two-out).
+# The prior cost of one piece of each kind of work, in units that only compare a kind with the one
+# standing in for it (`LIKE`): a multi-start job is 30 (0.5 s on this CPU; an iteration's measured
+# seconds are its own, its 1 serves only before anything is measured). A plan may scale them (the
+# filter's, by its numbers of objects and pairs: `work_plan`); each kind's own measured seconds
+# replace its prior once a piece of it has run (`WorkMeter.rate`). The global moves' kinds:
+# "swaps", "exchange", "replace" (leave-one-out) and "replace-pairs" (leave-two-out).
 PRIOR_UNITS = {
     "iteration": 1.0,
     "multistart": 30.0,  # one job of a multi-start (one kept partial scene's)
