@@ -112,9 +112,9 @@ class WorkMeter:
     """A run's progress in iteration-equivalents over every stage, reported to `progress`.
 
     `plan` counts the pieces of work of each kind the run will do (`PRIOR_UNITS`' kinds; `priors`
-    replaces some of their prior units). Each
-    `done(kind)` closes a piece: its seconds are the clock's since the previous piece closed (so
-    host work between device calls is counted too). The remaining work is costed at each kind's
+    replaces some of their prior units). Each `done(kind)` closes a piece: its seconds are the
+    clock's since the previous piece closed (so host work between device calls is counted too),
+    `clock` the deadline's unless given. The remaining work is costed at each kind's
     measured seconds per piece, or, before one has run, at its prior units times the measured rate
     of a like kind (`LIKE`, then any kind measured). `total` is the whole run's predicted cost in
     iterations and `done` the spent share of it (with a budget, the spent share of the budget where
