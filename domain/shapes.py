@@ -84,16 +84,22 @@ def _mesh(geometry: Geometry):
     return _mesh_file(geometry)
 
 
-def _open_box(x: float, y: float, z: float, wall: float):
-    """Floor and four walls of an open box, outer extents (x, y, z) [m], centred."""
-    import trimesh
-
-    parts = [((x, y, wall), (0.0, 0.0, (wall - z) / 2))]  # floor
+def open_box_parts(x: float, y: float, z: float, wall: float) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
+    """The five solid boxes of an open box of outer extents (x, y, z) [m] and `wall` thickness,
+    centred, open at +z: (full extents, centre) each, the floor first, then the four walls."""
+    parts: list[tuple[tuple[float, ...], tuple[float, ...]]] = [((x, y, wall), (0.0, 0.0, (wall - z) / 2))]
     for sx in (-1, 1):
         parts.append(((wall, y, z - wall), (sx * (x - wall) / 2, 0.0, wall / 2)))
     for sy in (-1, 1):
         parts.append(((x - 2 * wall, wall, z - wall), (0.0, sy * (y - wall) / 2, wall / 2)))
-    boxes = [trimesh.creation.box(extents=e, transform=_translation(c)) for e, c in parts]
+    return parts
+
+
+def _open_box(x: float, y: float, z: float, wall: float):
+    """Floor and four walls of an open box, outer extents (x, y, z) [m], centred (`open_box_parts`)."""
+    import trimesh
+
+    boxes = [trimesh.creation.box(extents=e, transform=_translation(c)) for e, c in open_box_parts(x, y, z, wall)]
     return trimesh.util.concatenate(boxes)
 
 

@@ -1,6 +1,7 @@
 """The filter's physical constraints are conservative: the penetration depth of two objects in
-contact is never deeper than the exact meshes' (open3d's exact signed distance, Embree, as the
-reference), on the Warp kernel and its NumPy twin alike; and the tolerance on sinking into the
+contact is never deeper than the exact meshes' (the same lower bound on the separating translation
+from open3d's exact signed distances, Embree, as the reference), on the Warp kernel and its NumPy
+twin alike; and the tolerance on sinking into the
 table follows the plane fit's residual, so a noisy plane fit does not reject the true poses."""
 
 import dataclasses
@@ -46,14 +47,19 @@ def _meshes() -> dict[str, trimesh.Trimesh]:
 
 
 def _posed(prior: ShapePrior, T: np.ndarray) -> np.ndarray:
-    return prior.probe @ T[:3, :3].T + T[:3, 3]
+    return prior.solid @ T[:3, :3].T + T[:3, 3]
 
 
 def _probe_depth(pa, sdf_a, Ta, pb, sdf_b, Tb) -> float:
-    """The exact deepest of either object's probe points in the other [m] (0 if none inside)."""
-    in_a = sdf_a((_posed(pb, Tb) - Ta[:3, 3]) @ Ta[:3, :3])
-    in_b = sdf_b((_posed(pa, Ta) - Tb[:3, 3]) @ Tb[:3, :3])
-    return max(0.0, -float(in_a.min()), -float(in_b.min()))
+    """The exact lower bound [m] on the translation that separates the two objects that their solid
+    probes give (0 if none): the greatest of a probe's exact depth in its own object minus its exact
+    signed distance to the other (surface probes: their depth in the other), either way round."""
+
+    def into(p_in, sdf_in, T_in, p_own, sdf_own, T_own) -> float:
+        own = np.maximum(-sdf_own(p_own.solid), 0.0)
+        return float(np.max(own - sdf_in((_posed(p_own, T_own) - T_in[:3, 3]) @ T_in[:3, :3])))
+
+    return max(0.0, into(pa, sdf_a, Ta, pb, sdf_b, Tb), into(pb, sdf_b, Tb, pa, sdf_a, Ta))
 
 
 def _touching_pairs(pa, sdf_a, pb, sdf_b, rng, n):

@@ -1,14 +1,18 @@
-"""The filter's physical constraints: a hypothesis whose object sinks into the table or into
-another object beyond a tolerance, or whose object is out of view or wholly hidden behind the
-observed surface, is infeasible. `ConstraintKernel` (Warp, one launch per batch) is the one the
+"""The filter's physical constraints: a hypothesis whose object sinks into the table, into a known
+static part (table, shelf, bin: `shapes.StaticSolids`) or into another object beyond a tolerance,
+or whose object is out of view or wholly hidden behind the observed surface, is infeasible. `ConstraintKernel` (Warp, one launch per batch) is the one the
 filter uses; `violation_reference` (NumPy) is the definition it is tested against; `constrain`
 turns violations into scores.
 
-Both are conservative, so that a true pose is not rejected: the depth of one object in another is
-read from exact signed distances at grid nodes as an upper bound on the signed distance
-(`ShapePrior.signed_distance`: never deeper than the meshes' own), and the tolerance on sinking
-into the table grows with the plane fit's residual (`table_tolerance`: how far below the fitted
-plane the observed table itself reaches).
+Both are conservative, so that a true pose is not rejected: the depth of one object in another
+is a lower bound on the translation that separates them, r_b(x) - sdf_a(x) at b's solid probes x
+(surface samples at depth r_b = 0 and interior grid nodes at their exact depth r_b inside b:
+`ShapePrior.solid`), with sdf_a read from exact signed distances at grid nodes as an upper bound
+(`ShapePrior.signed_distance`: never deeper than the meshes' own); the same with the static parts'
+exact primitive distances (`StaticSolids.signed_distance`); and the tolerance on sinking into the
+table grows with the plane fit's residual (`table_tolerance`: how far below the fitted plane the
+observed table itself reaches). The interior probes are what catch a deep overlap: two look-alike
+boxes 5 mm apart have every surface point of one within 5 mm of the other's surface.
 """
 
 from __future__ import annotations
@@ -19,15 +23,15 @@ import numpy as np
 
 from goalscene.domain.types import CameraIntrinsics
 from goalscene.perception.filter.params import parked
-from goalscene.perception.filter.shapes import ShapePrior
+from goalscene.perception.filter.shapes import ShapePrior, StaticSolids
 from goalscene.perception.frames import Frame
 from goalscene.perception.support import SupportPlane, depth_points
 
 
 class ConstraintKernel:
     """`violation_reference` as one Warp launch (`kernels.constraints.scene_violation`) on `device`,
-    tolerating `penetration` [m] into another object and `table` [m] into the plane: the
-    shape priors, plane and depth uploaded once; per call only the poses go over, into buffers
+    tolerating `penetration` [m] into another object or a `static` primitive (None: none) and
+    `table` [m] into the plane: the shape priors, static parts, plane and depth uploaded once; per call only the poses go over, into buffers
     made for `capacity` scenes that grow to the largest batch seen (no per-iteration allocation
     beyond that)."""
 
@@ -42,12 +46,14 @@ class ConstraintKernel:
         *,
         penetration: float = 0.01,
         table: float = 0.01,
+        static: StaticSolids | None = None,
     ) -> None:
         import warp as wp
 
         from goalscene.perception.kernels import constraints as constraint_kernels
 
         self.wp, self.device = wp, wp.get_device(device)
+        self.static = static
         self._kernel = constraint_kernels.scene_violation
         dev, K = self.device, len(priors)
 
@@ -64,12 +70,16 @@ class ConstraintKernel:
             vec3([q.probe for q in priors]),
             vec3([q.probe_normals for q in priors]),
             starts([q.probe for q in priors]),
+            vec3([q.solid for q in priors]),
+            wp.array(np.concatenate([q.solid_depth for q in priors]).astype(np.float32), dtype=float, device=dev),
+            starts([q.solid for q in priors]),
             wp.array(np.concatenate([q.sdf.ravel() for q in priors]).astype(np.float32), dtype=float, device=dev),
             starts([q.sdf.ravel() for q in priors]),
             wp.array(np.array([q.sdf.shape for q in priors], np.int32), dtype=wp.vec3i, device=dev),
             vec3([q.sdf_origin[None] for q in priors]),
             wp.array(np.array([q.sdf_pitch for q in priors], np.float32), dtype=float, device=dev),
             wp.array(np.asarray(frame.depth, np.float32), dtype=float, device=dev),
+            *static_arrays(static, dev),
         ]
         k = frame.intrinsics
         self.scalars = [
@@ -133,6 +143,25 @@ class ConstraintKernel:
         return self._out_host.numpy()[:P].max(axis=1).astype(np.float64)
 
 
+def static_arrays(static: StaticSolids | None, dev) -> list:
+    """The kernel's static inputs: the primitive count, then their camera -> primitive rotations
+    and translations, kinds and sizes (one unused entry where there are none)."""
+    import warp as wp
+
+    n = 0 if static is None else len(static)
+    R, t = np.zeros((max(n, 1), 3, 3)), np.zeros((max(n, 1), 3))
+    kind, size = np.zeros(max(n, 1), np.int32), np.zeros((max(n, 1), 3))
+    if static is not None and n:
+        R, t, kind, size = static.R, static.t, static.kind, static.size
+    return [
+        n,
+        wp.array(np.asarray(R, np.float32), dtype=wp.mat33, device=dev),
+        wp.array(np.asarray(t, np.float32), dtype=wp.vec3, device=dev),
+        wp.array(np.asarray(kind, np.int32), dtype=wp.int32, device=dev),
+        wp.array(np.asarray(size, np.float32), dtype=wp.vec3, device=dev),
+    ]
+
+
 def violation_reference(
     priors: Sequence[ShapePrior],
     plane: SupportPlane,
@@ -141,13 +170,15 @@ def violation_reference(
     min_visible: float,
     penetration: float,
     table: float | None = None,
+    static: StaticSolids | None = None,
 ) -> np.ndarray:
     """Worst penetration per scene (P,) of scenes T (P, K, 4, 4) beyond its tolerance: into the
-    table beyond `table` [m] (default `penetration`), between objects beyond `penetration` [m]
-    (the depth of one's probe points in the other's `ShapePrior.signed_distance`, never deeper than
-    the exact one), or 1 for an object out of view or hidden (less than `min_visible` of it
-    visible); objects parked out of view (`parked`) are exempt. NumPy, slow: the definition
-    `ConstraintKernel` is tested against."""
+    table beyond `table` [m] (default `penetration`), into a `static` primitive or between objects
+    beyond `penetration` [m] (the greatest own depth minus the other's signed distance over one's
+    solid probes: a lower bound on the separating translation, with the other's
+    `ShapePrior.signed_distance` never below the exact one), or 1 for an object out of view or
+    hidden (less than `min_visible` of it visible); objects parked out of view (`parked`) are
+    exempt. NumPy, slow: the definition `ConstraintKernel` is tested against."""
     table = penetration if table is None else table
     P, K = T.shape[:2]
     worst = np.zeros(P)
@@ -163,6 +194,10 @@ def violation_reference(
         bad = out | (visible_fraction(prior, kin, frame.depth, T[:, k]) < min_visible)
         hull = np.einsum("pij,hj->phi", T[:, k, :3, :3], prior.hull) + T[:, k, None, :3, 3]
         sink = np.maximum(-(hull @ nrm + plane.offset).min(axis=1) - table, 0.0)
+        if static is not None and len(static):
+            x = np.einsum("pij,sj->psi", T[:, k, :3, :3], prior.solid) + T[:, k, None, :3, 3]
+            fixed = (prior.solid_depth[None, :, None] - static.signed_distance(x)).max(axis=(1, 2))
+            sink = np.maximum(sink, fixed - penetration)
         m = active[:, k]
         worst[m] = np.maximum(worst[m], np.maximum(bad[m] * 1.0, sink[m]))
     for a in range(K):
@@ -175,9 +210,9 @@ def violation_reference(
             if not np.any(near):
                 continue
             Ta, Tb = T[near, a], T[near, b]
-            pts = np.einsum("pij,mj->pmi", Tb[:, :3, :3], priors[b].probe) + Tb[:, None, :3, 3]
+            pts = np.einsum("pij,mj->pmi", Tb[:, :3, :3], priors[b].solid) + Tb[:, None, :3, 3]
             local = np.einsum("pji,pmj->pmi", Ta[:, :3, :3], pts - Ta[:, None, :3, 3])
-            depth = -priors[a].signed_distance(local).min(axis=1) - penetration
+            depth = (priors[b].solid_depth - priors[a].signed_distance(local)).max(axis=1) - penetration
             worst[near] = np.maximum(worst[near], depth)
     return worst
 

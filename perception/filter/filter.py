@@ -34,7 +34,7 @@ from goalscene.perception.filter.foreground import explain_away, find_foreground
 from goalscene.perception.filter.params import PARK, FilterParams, Hypothesis, Scorer, parked
 from goalscene.perception.filter.proposals import Proposals
 from goalscene.perception.filter.scoring import RenderScorer
-from goalscene.perception.filter.shapes import ShapePrior
+from goalscene.perception.filter.shapes import ShapePrior, static_solids
 from goalscene.perception.frames import Frame
 from goalscene.perception.plugin import Progress
 from goalscene.perception.resampling import normalized_weights
@@ -152,6 +152,7 @@ class ParticleFilter:
             capacity,
             penetration=p.penetration,
             table=self.table_tolerance,
+            static=None if static is None else static_solids(static, frame.T_world_camera),
         )
         from goalscene.perception.icp import SceneICP
 
@@ -174,9 +175,9 @@ class ParticleFilter:
 
     def violation_reference(self, T: np.ndarray) -> np.ndarray:
         """`violation` in NumPy (`constraints.violation_reference`): the slow reference."""
-        p = self.params
+        p, k = self.params, self.constraint_kernel
         return violation_reference(
-            self.priors, self.plane, self.frame, T, p.min_visible, p.penetration, self.table_tolerance
+            self.priors, self.plane, self.frame, T, p.min_visible, p.penetration, self.table_tolerance, k.static
         )
 
     def constrained(self, T: np.ndarray, lw: np.ndarray, parts: Sequence | None = None) -> np.ndarray:

@@ -69,19 +69,21 @@ def sdf_bound(x: wp.vec3, sdf: wp.array(dtype=float), base: int, sh: wp.vec3i, o
     whose exact signed distances at the nodes of a grid are sdf[base:] (flat, C order, shape `sh`,
     node (0, 0, 0) at `org`, spacing `pitch` [m]): the least over the 8 nodes c of x's cell of
     sdf(c) + |x - c| (a signed distance is 1-Lipschitz), so a depth read from it is never deeper
-    than the true one; `pitch` for a point outside the grid (the grid reaches 2 pitches beyond the
-    mesh, so it is outside the object) or whose cell's first node lies more than 2 pitches outside
-    (so do the others, by more than 2 - sqrt(3): the point is outside; one read, not eight)."""
+    than the true one; for a point outside the grid, or whose cell's first node lies more than 2
+    pitches outside (so do the others, by more than 2 - sqrt(3): the point is outside), the bound
+    of the first node of the nearest cell alone (one read, not eight)."""
     g = (x - org) / pitch
     ix = int(wp.floor(g[0]))
     iy = int(wp.floor(g[1]))
     iz = int(wp.floor(g[2]))
-    if ix < 0 or ix >= sh[0] - 1 or iy < 0 or iy >= sh[1] - 1 or iz < 0 or iz >= sh[2] - 1:
-        return pitch
-    if sdf[base + (ix * sh[1] + iy) * sh[2] + iz] > 2.0 * pitch:  # every corner's bound > 0: outside
-        return pitch
-    best = float(1.0e30)
-    for c in range(8):
+    kx = wp.clamp(ix, 0, sh[0] - 2)
+    ky = wp.clamp(iy, 0, sh[1] - 2)
+    kz = wp.clamp(iz, 0, sh[2] - 2)
+    first = sdf[base + (kx * sh[1] + ky) * sh[2] + kz]
+    best = first + wp.length(x - (org + pitch * wp.vec3(float(kx), float(ky), float(kz))))
+    if kx != ix or ky != iy or kz != iz or first > 2.0 * pitch:
+        return best
+    for c in range(1, 8):
         jx = ix + c / 4
         jy = iy + (c / 2) % 2
         jz = iz + c % 2
@@ -91,12 +93,13 @@ def sdf_bound(x: wp.vec3, sdf: wp.array(dtype=float), base: int, sh: wp.vec3i, o
 
 
 @wp.func
-def deepest_probe(
+def deepest_solid(
     Ra: wp.mat33,
     ta: wp.vec3,
     Rb: wp.mat33,
     tb: wp.vec3,
-    probe: wp.array(dtype=wp.vec3),
+    solid: wp.array(dtype=wp.vec3),
+    solid_depth: wp.array(dtype=float),
     start: int,
     end: int,
     sdf: wp.array(dtype=float),
@@ -105,13 +108,64 @@ def deepest_probe(
     org: wp.vec3,
     pitch: float,
 ) -> float:
-    """The least `sdf_bound` [m] of object b's probe points probe[start:end] (posed (Rb, tb)) in
-    object a's signed-distance grid (posed (Ra, ta)): minus a penetration depth that is never
-    deeper than the exact one of those points."""
+    """The least `sdf_bound` minus own depth [m] of object b's solid probes solid[start:end]
+    (model frame, posed (Rb, tb); depths solid_depth[start:end] inside b) in object a's
+    signed-distance grid (posed (Ra, ta)): minus a lower bound on the translation that separates
+    the two (a probe at depth r_b in b and r_a in a centres two overlapping balls, one in each)."""
     RaT = wp.transpose(Ra)
+    R = RaT * Rb
+    t = RaT * (tb - ta)
     deepest = float(1.0e30)
     for i in range(start, end):
-        deepest = wp.min(deepest, sdf_bound(RaT * (Rb * probe[i] + tb - ta), sdf, base, sh, org, pitch))
+        deepest = wp.min(deepest, sdf_bound(R * solid[i] + t, sdf, base, sh, org, pitch) - solid_depth[i])
+    return deepest
+
+
+@wp.func
+def solid_distance(kind: int, size: wp.vec3, q: wp.vec3) -> float:
+    """The exact signed distance [m] (< 0 inside) of point q (the primitive's frame) to a static
+    primitive (`perception.filter.shapes.StaticSolids`): kind 0 a box of half extents `size`, 1 a
+    solid of revolution about z of section |rho - size[0]| <= size[1], |z| <= size[2], 2 a ball of
+    radius size[0]."""
+    if kind == 2:
+        return wp.length(q) - size[0]
+    e = wp.vec3(wp.abs(q[0]) - size[0], wp.abs(q[1]) - size[1], wp.abs(q[2]) - size[2])
+    if kind == 1:
+        rho = wp.sqrt(q[0] * q[0] + q[1] * q[1])
+        e = wp.vec3(wp.abs(rho - size[0]) - size[1], wp.abs(q[2]) - size[2], -1.0e30)
+    outside = wp.length(wp.vec3(wp.max(e[0], 0.0), wp.max(e[1], 0.0), wp.max(e[2], 0.0)))
+    return outside + wp.min(wp.max(e[0], wp.max(e[1], e[2])), 0.0)
+
+
+@wp.func
+def static_depth(
+    Ra: wp.mat33,
+    ta: wp.vec3,
+    radius: float,
+    solid: wp.array(dtype=wp.vec3),
+    solid_depth: wp.array(dtype=float),
+    start: int,
+    end: int,
+    n_static: int,
+    part_R: wp.array(dtype=wp.mat33),
+    part_t: wp.array(dtype=wp.vec3),
+    part_kind: wp.array(dtype=wp.int32),
+    part_size: wp.array(dtype=wp.vec3),
+) -> float:
+    """The deepest [m] (0 if none) that the object posed (Ra, ta) (bounding radius `radius` about
+    its origin; solid probes solid[start:end], depths solid_depth[start:end]) reaches into any of
+    the first `n_static` static primitives (camera -> primitive: q = part_R x + part_t): the
+    greatest own depth minus `solid_distance`, a lower bound on the translation that frees it.
+    A primitive farther than `radius` from the object's origin is skipped (no probe can reach it)."""
+    deepest = float(0.0)
+    for s in range(n_static):
+        R = part_R[s] * Ra
+        t = part_R[s] * ta + part_t[s]
+        kind = part_kind[s]
+        size = part_size[s]
+        if solid_distance(kind, size, t) < radius:
+            for i in range(start, end):
+                deepest = wp.max(deepest, solid_depth[i] - solid_distance(kind, size, R * solid[i] + t))
     return deepest
 
 
@@ -145,12 +199,20 @@ def scene_violation(
     probe: wp.array(dtype=wp.vec3),
     probe_normal: wp.array(dtype=wp.vec3),
     probe_start: wp.array(dtype=wp.int32),
+    solid: wp.array(dtype=wp.vec3),
+    solid_depth: wp.array(dtype=float),
+    solid_start: wp.array(dtype=wp.int32),
     sdf: wp.array(dtype=float),
     sdf_start: wp.array(dtype=wp.int32),
     sdf_shape: wp.array(dtype=wp.vec3i),
     sdf_origin: wp.array(dtype=wp.vec3),
     sdf_pitch: wp.array(dtype=float),
     depth: wp.array2d(dtype=float),
+    n_static: int,
+    part_R: wp.array(dtype=wp.mat33),
+    part_t: wp.array(dtype=wp.vec3),
+    part_kind: wp.array(dtype=wp.int32),
+    part_size: wp.array(dtype=wp.vec3),
     fx: float,
     fy: float,
     cx: float,
@@ -166,9 +228,10 @@ def scene_violation(
     tolerances (0 if none, or if a is not active in p; active (P, K)): 1 if its centre projects out
     of the image or less than `min_visible` of its camera-facing probe points escape hiding behind
     the observed `depth` (H, W) [m] (more than 1.5 cm in front); else the deepest sinking of its
-    hull points into the plane (n . x + d = 0) beyond `table_tolerance` [m], or of another object
-    active in p's probe points into a's signed-distance grid (`sdf_bound`, flat, C order) beyond
-    `penetration` [m].
+    hull points into the plane (n . x + d = 0) beyond `table_tolerance` [m], of its solid probes
+    into the `n_static` static primitives (`static_depth`) beyond `penetration` [m], or of another
+    active object's solid probes into a's signed-distance grid (`deepest_solid`, flat, C order)
+    beyond `penetration` [m].
     R, t (P, K): T_camera_object rotations and translations. One thread per entry: no atomics."""
     p, a = wp.tid()
     if active[p, a] == 0:
@@ -181,18 +244,34 @@ def scene_violation(
     )
     sink = sinking(Ra, ta, hull, hull_start[a], hull_start[a + 1], plane_n, plane_d)
     worst = wp.max(worst, wp.max(sink - table_tolerance, 0.0))
+    fixed = static_depth(
+        Ra,
+        ta,
+        radius[a],
+        solid,
+        solid_depth,
+        solid_start[a],
+        solid_start[a + 1],
+        n_static,
+        part_R,
+        part_t,
+        part_kind,
+        part_size,
+    )
+    worst = wp.max(worst, fixed - penetration)
     for b in range(active.shape[1]):
         if b != a and active[p, b] != 0:
             tb = t[p, b]
             if wp.length(ta - tb) < radius[a] + radius[b]:
-                deepest = deepest_probe(
+                deepest = deepest_solid(
                     Ra,
                     ta,
                     R[p, b],
                     tb,
-                    probe,
-                    probe_start[b],
-                    probe_start[b + 1],
+                    solid,
+                    solid_depth,
+                    solid_start[b],
+                    solid_start[b + 1],
                     sdf,
                     sdf_start[a],
                     sdf_shape[a],
