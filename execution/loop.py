@@ -12,8 +12,9 @@ perceive, ground again — replanning until the goal scene holds.
    out of reach is made again afresh, once, with a larger budget — a perception failure stays one
    (PerceptionError), it does not become an unreachable placement later;
 3. each action is refined (`execution.refine`), every trajectory re-validated densely against the
-   belief and sent; a grasp that closes on nothing is backed out of and retried with the next
-   candidate (at most `max_grasp_retries`);
+   belief and sent; a grasp that closes on nothing (or lifts nothing) is backed out of and retried
+   with the next candidate (at most `max_grasp_retries`), then the scene is perceived afresh and
+   replanned for;
 4. after each action the scene is observed and grounded again; when the facts differ from what the
    action should have left (`execution.strips.expected_after`, compared up to freshly named pose
    symbols) the loop replans from the new facts (at most `max_replans`);
@@ -33,7 +34,7 @@ import numpy as np
 from goalscene.domain.errors import ExecutionError, GoalsceneError, PerceptionError
 from goalscene.domain.scenefile import Fact, GoalScene
 from goalscene.domain.types import Action, ObjectRole, Plan, Pose, Scene, SceneEstimate, SceneObject
-from goalscene.execution.backend import RobotBackend
+from goalscene.execution.backend import HOLDING_MIN_OPENING, RobotBackend
 from goalscene.execution.fetch import READY
 from goalscene.execution.records import Grounded, LoopSettings, RunResult, RunStatus, StepRecord, progress_line
 from goalscene.execution.refine import PICKS, Held, Refinement, Refiner, Segment
@@ -48,6 +49,11 @@ OBSERVE = READY[0]  # the arm raised to the robot's left, out of the head camera
 Grounder = Callable[[Scene, GoalScene, str | None, Path | None], Grounded]
 # the task planner: (grounded goal scene, settings, step folder) -> Plan
 TaskPlanner = Callable[[Grounded, LoopSettings, Path | None], Plan]
+
+
+class GraspsFailed(ExecutionError):
+    """Every grasp tried for a pick held nothing: the loop perceives afresh and replans (an
+    ExecutionError, exit 14, once the replanning limit is reached)."""
 
 
 def view_centre(world: Scene, names: tuple[str, ...]) -> np.ndarray:
@@ -117,9 +123,10 @@ class Loop:
         T_bg = self.refiner.planner(self.goal_scene.initial).kinematics.forward(self.backend.joint_state().arm)
         return self.backend.T_world_base @ T_bg @ self.held.T_gripper_object
 
-    def observe(self, step: int, prior: Scene | None, moved: tuple[str, ...] = ()) -> Grounded:
+    def observe(self, step: int, prior: Scene | None, moved: tuple[str, ...] = (), fresh: bool = False) -> Grounded:
         """Look, perceive (tracked from `prior`, the expected world, where the view agrees, the
-        objects in `moved` refined), ground. An estimate in doubt (`_ground`) is made again, once,
+        objects in `moved` refined; with `fresh`, afresh with `retry_estimator`'s budget, look-alikes
+        named by `prior`), ground. An estimate in doubt (`_ground`) is made again, once,
         afresh with the larger budget of `retry_estimator`: an estimate that stays impossible is a
         PerceptionError (exit 12) — a perception failure, not a motion failure later on — and an
         object still off every support after step 0 an ExecutionError (the world left the model)."""
@@ -132,6 +139,8 @@ class Loop:
         if not names:  # the only movable is in the gripper: nothing to perceive
             assert frame.T_world_camera is not None
             perceived = Perceived(SceneEstimate((), frame.T_world_camera, 0.0), "none", 0.0)
+        elif fresh:  # the belief proved wrong (grasps that held nothing)
+            perceived = self._retry_tracker().estimate(frame, names, self.rng, None, expected)
         elif prior is None:  # the first view: estimated afresh (identities of look-alikes from the declared world)
             perceived = self.tracker.estimate(frame, names, self.rng, None, expected)
         else:
@@ -246,8 +255,9 @@ class Loop:
     def act(
         self, step: int, action: Action, g: Grounded, next_action: Action | None, last: bool = False
     ) -> tuple[Refinement, int]:
-        """Refine and execute `action`, retrying a grasp that closes on nothing with the next
-        candidate; the refinement carried out and the number of retries. `last`: no later pick."""
+        """Refine and execute `action`, retrying a grasp that closes on nothing (or lifts nothing)
+        with the next candidate; the refinement carried out and the number of retries. `last`: no
+        later pick."""
         failed: set[int] = set()
         self.refiner.goal_scene = g.goal_scene
         while True:
@@ -268,6 +278,9 @@ class Loop:
                     self.back_out(ref.segments[k - 1], g.belief)
                     ok = False
                     break
+            if ok and ref.held_after is not None and self.backend.joint_state().gripper <= HOLDING_MIN_OPENING:
+                self.backend.open_gripper()  # it closed on the object but lifted nothing: it stayed behind
+                ok = False
             if ok:
                 self.held = ref.held_after
                 self.to_observe_pose(self._expected_world(g.belief, ref))
@@ -277,7 +290,9 @@ class Loop:
                 return ref, len(failed)
             failed.add(ref.grasp_rank)
             if len(failed) > self.settings.max_grasp_retries:
-                raise ExecutionError(f"{action}: {len(failed)} grasps of {action.args[1]} closed on nothing")
+                raise GraspsFailed(
+                    f"{action}: {len(failed)} grasps of {action.args[1]} closed on nothing or left it behind"
+                )
 
     # --- the run --------------------------------------------------------------------------------------
 
@@ -336,7 +351,13 @@ class Loop:
             if step > self.settings.max_actions:
                 raise ExecutionError(f"more than {self.settings.max_actions} actions without reaching the goal")
             last = not any(a.name in PICKS for a in queue)
-            ref, retries = self.act(step, action, g, queue[0] if queue else None, last)
+            try:
+                ref, retries = self.act(step, action, g, queue[0] if queue else None, last)
+            except GraspsFailed as exc:  # the belief is likely wrong there: perceive afresh, replan
+                self.to_observe_pose(g.belief)
+                g = self.observe(step, g.belief, fresh=True)
+                queue = self._replan(state, g, step, f"{exc}; perceived afresh")
+                continue
             if self.after_action is not None:
                 self.after_action(step)
             expected = expected_after(g.facts, action, self.goal_scene.domain)

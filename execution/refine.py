@@ -30,6 +30,7 @@ import numpy as np
 from goalscene.domain.errors import GoalsceneError, GraspError, MotionError
 from goalscene.domain.scenefile import GoalScene
 from goalscene.domain.types import Action, Grasp, JointTrajectory, Pose, Scene
+from goalscene.execution.backend import GRIPPER_OPEN
 from goalscene.execution.collision import CollisionChecker
 from goalscene.execution.containers import container_parts
 from goalscene.execution.fetch import READY
@@ -48,6 +49,7 @@ from goalscene.execution.placement import (
 )
 from goalscene.execution.timing import time_parameterize
 from goalscene.grasping.feasibility import FeasibilityParams, first_feasible, within_reach
+from goalscene.grasping.gripper import GripperSpec
 from goalscene.grasping.ranking import GraspRanking
 
 __all__ = ["PICKS", "PLACES", "GraspSource", "Held", "Refinement", "Refiner", "Segment"]
@@ -115,6 +117,9 @@ class Refiner:
         self.T_base_world = self.T_world_base.inverse()
         self.max_candidates = max_candidates
         self.feasibility = FeasibilityParams(standoff=STANDOFF)
+        # the loop approaches with the gripper fully open (open_gripper()), so feasibility is judged so:
+        # a clearance that makes every candidate's approach opening the full one
+        self.gripper = GripperSpec(clearance=0.5 * GRIPPER_OPEN)
 
     # --- the collision world ---------------------------------------------------------------------
 
@@ -194,7 +199,14 @@ class Refiner:
         for _ in range(self.max_candidates):
             try:
                 chosen = first_feasible(
-                    ranking, free.checker, self.rng, params=params, q_seed=q, skip=done, check=check
+                    ranking,
+                    free.checker,
+                    self.rng,
+                    params=params,
+                    gripper=self.gripper,
+                    q_seed=q,
+                    skip=done,
+                    check=check,
                 )
             except GraspError as exc:
                 reasons = "; ".join(r for r in rejected if "failed before" not in r)[:400]

@@ -135,6 +135,21 @@ def test_grasp_holds_only_on_two_pad_contact():
     assert sim.open_gripper() == GRIPPER_OPEN
 
 
+def test_a_gripper_that_lifts_nothing_closes_fully():
+    """Each pad stops on a different box: the gripper stopped open (on something), holds neither;
+    lifted, it leaves both behind and closes fully, so its opening tells the loop it holds nothing."""
+    size = (0.025, 0.04, 0.08)
+    a, b = _box("a", [0.6325, 0.0, TOP + 0.04], size), _box("b", [0.6675, 0.0, TOP + 0.04], size)
+    sim = SimFetch(_scene(a, b), np.random.default_rng(0))
+    _arm_at(sim, _top_down([0.65, 0.0, TOP + 0.065]))
+    assert sim.close_gripper() and sim.held is None
+    assert sim.joint_state().gripper == pytest.approx(0.06, abs=3e-3)
+    _arm_at(sim, _top_down([0.65, 0.0, TOP + 0.165]))
+    assert sim.joint_state().gripper < 1e-3
+    for name, x in (("a", 0.6325), ("b", 0.6675)):
+        np.testing.assert_allclose(sim.true_pose(name).translation, [x, 0.0, TOP + 0.04], atol=3e-3)
+
+
 def test_a_trajectory_must_start_where_the_arm_is():
     sim = SimFetch(_scene(), np.random.default_rng(0), settle=False)
     q = np.array(sim.joint_state().arm)

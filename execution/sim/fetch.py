@@ -4,8 +4,10 @@ a gripper that holds what both its pads close on, physics that settles what it l
 Grasping as on the robot: closing moves each finger inwards until its pad touches something; if
 both pads touch the same movable object, the object is held (welded to the gripper where it was
 while the gripper stays closed), otherwise the gripper closes on nothing (or on the table) and
-holds nothing. Opening releases the object and the physics settles the world, so a bad placement
-tips over and a bad stack falls. The robot's joints follow the commands exactly (kinematic drive);
+holds nothing. A gripper closed on nothing held keeps closing after each arm motion (it squeezes
+on what stopped it, and closes fully once that is gone: an object left behind on the lift), so the
+opening tells what it holds, as on the robot. Opening releases the object and the physics settles
+the world, so a bad placement tips over and a bad stack falls. The robot's joints follow the commands exactly (kinematic drive);
 a held object moves rigidly with the gripper.
 """
 
@@ -62,6 +64,7 @@ class SimFetch(RobotBackend):
         self.rng = rng
         self.camera = RayCamera(intrinsics, noise)
         self.held: str | None = None
+        self._closed = False  # the gripper was last commanded closed
         self._T_gripper_held = np.eye(4)
         self.sim_time = 0.0  # [s] simulated time spent executing
         self._fingers = np.full(2, 0.5 * self._state.gripper)  # (right, left) finger joints [m]
@@ -120,13 +123,16 @@ class SimFetch(RobotBackend):
         if isinstance(command, FollowTrajectory):
             self._follow(command.trajectory)
             q = command.trajectory.positions[-1]
+            if self._closed and self.held is None:  # closed on nothing held: the fingers close in again
+                return JointState(q, s.head, self._close())
             return JointState(q, s.head, s.gripper)
         if isinstance(command, PointHead):
             self._set_robot(s.arm, (command.pan, command.tilt))
             self._mj.mj_forward(self.model, self.data)
             return JointState(s.arm, (command.pan, command.tilt), s.gripper)
         if isinstance(command, MoveGripper):
-            if command.opening >= s.gripper:
+            self._closed = command.opening < s.gripper
+            if not self._closed:
                 return JointState(s.arm, s.head, self._open(command.opening))
             return JointState(s.arm, s.head, self._close())
         raise TypeError(f"unknown command {command!r}")
