@@ -85,6 +85,7 @@ def row(result, seed: int, run_dir: Path) -> dict:
 
     first_mm, tracked_mm = estimate_errors(run_dir)
     times = [s.perception_time for s in result.steps]
+    first = result.extra.get("first_perception_s")  # the first view's estimates (a fresh one later is not)
     return {
         "scene": result.scene,
         "seed": seed,
@@ -94,7 +95,7 @@ def row(result, seed: int, run_dir: Path) -> dict:
         "grasp_retries": result.grasp_retries,
         "perception_s": round(result.perception_time, 2),
         "total_s": round(result.total_time, 1),
-        "first_s": round(result.perception_time - sum(times), 2),
+        "first_s": round(first if first is not None else result.perception_time - sum(times), 2),
         "reperceive_s": round(float(np.median(times)), 2) if times else float("nan"),
         "first_mm": round(first_mm, 1),
         "tracked_mm": round(tracked_mm, 1),

@@ -326,7 +326,7 @@ class Loop:
             time.perf_counter() - t0,
             state.goal_perceived,
             goal_true,
-            {"seed": seed},
+            {"seed": seed, "first_perception_s": state.first_perception},
         )
         if self.out is not None:
             self.out.write_result(result)
@@ -338,6 +338,7 @@ class Loop:
         check_reach(self.goal_scene, self.backend.T_world_base)
         self.to_observe_pose(self.goal_scene.initial)  # the first view too: torso up, arm out of view
         g = self.observe(0, None)
+        state.first_perception = g.perception_time
         if goal_holds(self.goal_scene.goal, g.facts):
             state.goal_perceived = True
             return "the goal already holds"
@@ -424,3 +425,4 @@ class _RunState:
     plans: list[Plan] = field(default_factory=list)
     replans: int = 0
     goal_perceived: bool = False
+    first_perception: float | None = None  # [s] the first view's estimate(s)
