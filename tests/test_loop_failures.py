@@ -126,3 +126,36 @@ def test_an_estimate_that_stays_impossible_is_a_perception_error(tmp_path):
     assert result.exit_code == PerceptionError.exit_code == 12, result.reason
     assert "stays impossible after a re-estimate" in result.reason and "a floats" in result.reason
     assert result.perception_time > 0  # the failed estimates' time is counted
+
+
+def test_grasps_that_hold_nothing_make_the_loop_perceive_afresh_and_replan(tmp_path):
+    """Every candidate is held 8 cm short of the object (the pads close on air): after the retries
+    the loop perceives the scene afresh and replans, until the replanning limit stops it."""
+    import dataclasses
+
+    from goalscene.execution.loop import LoopSettings
+    from goalscene.execution.run import gps_grasps
+
+    short = np.eye(4)
+    short[0, 3] = -0.08  # back along the gripper's approach (its x axis)
+    ranked = gps_grasps()
+
+    def short_grasps(name, belief, last):
+        r = ranked(name, belief, last)
+        return dataclasses.replace(
+            r, T_base_gripper=r.T_base_gripper @ short, T_object_gripper=r.T_object_gripper @ short
+        )
+
+    lines: list[str] = []
+    settings = LoopSettings(max_replans=1, max_grasp_retries=1)
+    result = run_scene(
+        two_blocks(tmp_path),
+        seed=1,
+        estimator="ground-truth",
+        settings=settings,
+        grasps=short_grasps,
+        progress=lines.append,
+    )
+    assert result.status is RunStatus.FAILED and result.exit_code == ExecutionError.exit_code
+    assert result.replans == 2 and "replanning limit (1)" in result.reason and "perceived afresh" in result.reason
+    assert any("closed on nothing" in line and "perceived afresh" in line for line in lines), lines
