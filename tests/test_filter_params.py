@@ -20,7 +20,7 @@ def test_defaults_follow_the_device():
     for key, value in DEVICE_DEFAULTS["cpu"].items():
         assert getattr(cpu, key) == value
     assert cpu.particles * cpu.iterations < gpu.particles * gpu.iterations
-    assert FilterParams.for_device("cuda").beam == FilterParams().beam  # unset fields: the class's
+    assert FilterParams.for_device("cuda").start_yaws == FilterParams().start_yaws  # unset fields: the class's
 
 
 def test_options_override_the_device_defaults_and_none_is_ignored():
@@ -33,7 +33,7 @@ def test_options_override_the_device_defaults_and_none_is_ignored():
 def test_the_estimator_takes_its_devices_defaults():
     est = ParticleFilterEstimator(device="cpu", particles=10)
     assert est.params == FilterParams.for_device("cpu", particles=10)
-    assert est.params.beam == DEVICE_DEFAULTS["cpu"]["beam"]
+    assert est.params.start_yaws == DEVICE_DEFAULTS["cpu"]["start_yaws"]
 
 
 def _proposals(params: FilterParams) -> Proposals:

@@ -139,17 +139,10 @@ class FilterParams:
 # The estimator's defaults per device kind (FilterParams.for_device); bench/NOTES.md, issue 16 §3.
 # cuda: 100 particles x 60 iterations, the GPU's best measured budget (the synthetic scenes: 83/83
 # objects < 1 cm at a 0.71 s median on an H200, against 72/83 at the class's 625 x 400).
-# cpu: a first estimate of 4 objects within ~60 s on a shared 2-core machine: fewer particles,
-# iterations and beam partial scenes, one yaw per face in the multi-start's fits, two fits per
-# move step, 20 iterations of the refining ICP.
+# cpu: a first estimate of 4 objects within ~60 s on a shared 2-core machine: fewer particles and
+# iterations, one yaw per face in the multi-start's fits, two fits per move step, 20 iterations of
+# the refining ICP (the beam stays 5: with 3 as well, a 5-object synthetic scene lost 2 objects).
 DEVICE_DEFAULTS: dict[str, dict[str, object]] = {
     "cuda": {"particles": 100, "iterations": 60},
-    "cpu": {
-        "particles": 40,
-        "iterations": 30,
-        "beam": 3,
-        "start_yaws": 1,
-        "move_fits": 2,
-        "icp_iterations": 20,
-    },
+    "cpu": {"particles": 40, "iterations": 30, "start_yaws": 1, "move_fits": 2, "icp_iterations": 20},
 }
