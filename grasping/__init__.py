@@ -15,9 +15,11 @@ Entry points (the plan-and-execute loop calls these)::
   best first, with its GPS and three terms (`grasping.score` says how each is measured).
   `scene` is a `domain.types.Scene` in the world frame; a perception `SceneEstimate` becomes one
   with `scene_from_estimate(estimate, geometries)`.
-- `first_feasible(ranking, checker, rng, *, params=None, q_seed=None) -> FeasibleGrasp`: the first
-  candidate in rank order with collision-checked IK at pre-grasp and grasp and a straight
-  approach, and why each higher-ranked one failed (`grasping.feasibility`).
+- `first_feasible(ranking, checker, rng, *, params=None, q_seed=None, skip=(), check=None) -> FeasibleGrasp`:
+  the first candidate in rank order with collision-checked IK at pre-grasp and grasp and a straight
+  approach, and why each higher-ranked one failed (`grasping.feasibility`); the ranks in `skip` are
+  not tried, `check(rank)` is the caller's own test (the loop's: the object can be put where it
+  goes next).
 - `choose_grasp(scene, target, rng, ...)`: both, with a checker of the present scene.
 
 Errors: an unknown object -> UnknownObjectError; an object with no antipodal pair fitting the
