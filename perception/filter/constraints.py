@@ -212,7 +212,8 @@ def violation_reference(
             Ta, Tb = T[near, a], T[near, b]
             pts = np.einsum("pij,mj->pmi", Tb[:, :3, :3], priors[b].solid) + Tb[:, None, :3, 3]
             local = np.einsum("pji,pmj->pmi", Ta[:, :3, :3], pts - Ta[:, None, :3, 3])
-            depth = (priors[b].solid_depth - priors[a].signed_distance(local)).max(axis=1) - penetration
+            own = priors[b].solid_depth
+            depth = (own - priors[a].signed_distance(local, own)).max(axis=1) - penetration
             worst[near] = np.maximum(worst[near], depth)
     return worst
 

@@ -48,7 +48,7 @@ class ShapePrior:
         n_samples: int = 1500,
         sdf_cells: int = 40,
         device: str = "cpu",
-        n_interior: int = 64,
+        n_interior: int = 32,
     ) -> None:
         import trimesh
 
@@ -111,18 +111,21 @@ class ShapePrior:
         """A KD-tree of the surface samples, model frame; built once."""
         return cKDTree(self.points)
 
-    def signed_distance(self, points_model: np.ndarray) -> np.ndarray:
+    def signed_distance(self, points_model: np.ndarray, reach: np.ndarray | float = np.inf) -> np.ndarray:
         """An upper bound [m] on the signed distance (< 0 inside) of model-frame points (..., 3):
         the least over the 8 grid nodes c of a point's cell of sdf(c) + |x - c| (a signed distance
         is 1-Lipschitz and the nodes' values are exact), so a penetration depth read from it is
-        never deeper than the true one (at most sqrt(3) pitches shallower); beyond the grid, or
-        where the cell's first node lies more than 2 pitches outside (surely outside: one read, not
-        eight), the bound of the first node of the nearest cell alone. The NumPy twin of
-        `kernels.constraints.sdf_bound`."""
+        never deeper than the true one (at most sqrt(3) pitches shallower); where the cell's first
+        node lies more than 2 pitches outside (surely outside: one read, not eight), that node's
+        bound alone. Beyond the grid, a point is at least 2 pitches + its excess over the grid
+        away, and where `reach` (...) [m] (how deep the caller's probe lies in its own object) is
+        no more, a bound of at least `reach` is enough: |x| + `radius`; else (by default) the
+        nearest cell's first node's bound. The NumPy twin of `kernels.constraints.sdf_bound`."""
         x = np.asarray(points_model, dtype=np.float64)
         shape = np.array(self.sdf.shape)
-        cell = np.floor((x - self.sdf_origin) / self.sdf_pitch).astype(np.int64)
-        inside = np.all((cell >= 0) & (cell < shape - 1), axis=-1)
+        g = (x - self.sdf_origin) / self.sdf_pitch
+        cell = np.floor(g).astype(np.int64)
+        beyond = ~np.all((cell >= 0) & (cell < shape - 1), axis=-1)
         cell = np.clip(cell, 0, shape - 2)
 
         def bound(node: np.ndarray) -> np.ndarray:
@@ -130,11 +133,13 @@ class ShapePrior:
             return self.sdf[node[..., 0], node[..., 1], node[..., 2]] + np.linalg.norm(x - at, axis=-1)
 
         first = bound(cell)
-        inside &= self.sdf[cell[..., 0], cell[..., 1], cell[..., 2]] <= 2 * self.sdf_pitch  # else surely outside
         best = first
         for c in np.ndindex(2, 2, 2):
             best = np.minimum(best, bound(cell + np.array(c)))
-        return np.where(inside, best, first)
+        near = ~beyond & (self.sdf[cell[..., 0], cell[..., 1], cell[..., 2]] <= 2 * self.sdf_pitch)  # else outside
+        excess = np.maximum(np.maximum(-g, g - (shape - 1)).max(axis=-1), 0.0)
+        cheap = beyond & (np.asarray(reach) <= self.sdf_pitch * (2.0 + excess))
+        return np.where(near, best, np.where(cheap, np.linalg.norm(x, axis=-1) + self.radius, first))
 
 
 def interior_nodes(
@@ -211,9 +216,10 @@ class StaticSolids:
 
 def static_solids(parts: Scene, T_world_camera: Pose | None) -> StaticSolids:
     """`StaticSolids` of the static `parts` (world frame) seen from a camera at `T_world_camera`
-    (ObservationError if there are parts but no camera pose): a box is one BOX, an open box its floor and four walls, a cylinder one RING,
-    an open cylinder a RING floor and an annulus, a sphere a SPHERE (radius: its icosphere's
-    inscribed one); a mesh part has no exact primitive and is left out (its render still counts)."""
+    (ObservationError if there are parts but no camera pose): a box is one BOX, an open box its
+    floor and four walls, a cylinder one RING, an open cylinder a RING floor and an annulus, a
+    sphere a SPHERE (radius: its icosphere's inscribed one); a mesh part has no exact primitive and
+    is left out (its render still counts)."""
     from goalscene.domain.shapes import CYLINDER_SECTIONS, geometry_mesh, open_box_parts
 
     if parts.objects and T_world_camera is None:

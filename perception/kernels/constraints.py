@@ -64,14 +64,27 @@ def sinking(
 
 
 @wp.func
-def sdf_bound(x: wp.vec3, sdf: wp.array(dtype=float), base: int, sh: wp.vec3i, org: wp.vec3, pitch: float) -> float:
+def sdf_bound(
+    x: wp.vec3,
+    reach: float,
+    sdf: wp.array(dtype=float),
+    base: int,
+    sh: wp.vec3i,
+    org: wp.vec3,
+    pitch: float,
+    radius: float,
+) -> float:
     """An upper bound [m] on the signed distance (< 0 inside) of model-frame point x to an object
     whose exact signed distances at the nodes of a grid are sdf[base:] (flat, C order, shape `sh`,
     node (0, 0, 0) at `org`, spacing `pitch` [m]): the least over the 8 nodes c of x's cell of
     sdf(c) + |x - c| (a signed distance is 1-Lipschitz), so a depth read from it is never deeper
-    than the true one; for a point outside the grid, or whose cell's first node lies more than 2
-    pitches outside (so do the others, by more than 2 - sqrt(3): the point is outside), the bound
-    of the first node of the nearest cell alone (one read, not eight)."""
+    than the true one; for a point whose cell's first node lies more than 2 pitches outside (so do
+    the others, by more than 2 - sqrt(3): the point is outside), that node's bound alone (one read,
+    not eight). Beyond the grid (which reaches 2 pitches past the mesh's bounds), a point is at
+    least 2 pitches + its excess e over the grid away: where `reach` (how deep the caller's probe
+    lies in its own object) is no more, the bound only has to be at least `reach`, and |x| +
+    `radius` (the farthest vertex from the origin) is, with no read; else the nearest cell's first
+    node's bound."""
     g = (x - org) / pitch
     ix = int(wp.floor(g[0]))
     iy = int(wp.floor(g[1]))
@@ -79,9 +92,17 @@ def sdf_bound(x: wp.vec3, sdf: wp.array(dtype=float), base: int, sh: wp.vec3i, o
     kx = wp.clamp(ix, 0, sh[0] - 2)
     ky = wp.clamp(iy, 0, sh[1] - 2)
     kz = wp.clamp(iz, 0, sh[2] - 2)
+    beyond = kx != ix or ky != iy or kz != iz
+    if beyond:
+        e = wp.max(
+            wp.max(-g[0], g[0] - float(sh[0] - 1)),
+            wp.max(wp.max(-g[1], g[1] - float(sh[1] - 1)), wp.max(-g[2], g[2] - float(sh[2] - 1))),
+        )
+        if reach <= pitch * (2.0 + wp.max(e, 0.0)):
+            return wp.length(x) + radius
     first = sdf[base + (kx * sh[1] + ky) * sh[2] + kz]
     best = first + wp.length(x - (org + pitch * wp.vec3(float(kx), float(ky), float(kz))))
-    if kx != ix or ky != iy or kz != iz or first > 2.0 * pitch:
+    if beyond or first > 2.0 * pitch:
         return best
     for c in range(1, 8):
         jx = ix + c / 4
@@ -107,17 +128,20 @@ def deepest_solid(
     sh: wp.vec3i,
     org: wp.vec3,
     pitch: float,
+    radius: float,
 ) -> float:
     """The least `sdf_bound` minus own depth [m] of object b's solid probes solid[start:end]
     (model frame, posed (Rb, tb); depths solid_depth[start:end] inside b) in object a's
-    signed-distance grid (posed (Ra, ta)): minus a lower bound on the translation that separates
+    signed-distance grid (posed (Ra, ta); a's bounding `radius`): minus a lower bound on the translation that separates
     the two (a probe at depth r_b in b and r_a in a centres two overlapping balls, one in each)."""
     RaT = wp.transpose(Ra)
     R = RaT * Rb
     t = RaT * (tb - ta)
     deepest = float(1.0e30)
     for i in range(start, end):
-        deepest = wp.min(deepest, sdf_bound(R * solid[i] + t, sdf, base, sh, org, pitch) - solid_depth[i])
+        deepest = wp.min(
+            deepest, sdf_bound(R * solid[i] + t, solid_depth[i], sdf, base, sh, org, pitch, radius) - solid_depth[i]
+        )
     return deepest
 
 
@@ -277,6 +301,7 @@ def scene_violation(
                     sdf_shape[a],
                     sdf_origin[a],
                     sdf_pitch[a],
+                    radius[a],
                 )
                 worst = wp.max(worst, -deepest - penetration)
     out[p, a] = worst
