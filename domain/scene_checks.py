@@ -1,0 +1,122 @@
+"""Cross-checks of a goal scene's initial world (the sidecar's poses) against the problem's :init.
+
+An object said to rest at a pose symbol (`(pose X q)`) rests there (its lowest point on the slot,
+within `POSE_TOLERANCE`); an object on another movable lies above it, its centre over the lower
+one's footprint; every movable is in exactly one place (on, in or has). `check_declared`: every
+declared object and symbol has its sidecar entry and every entry a declaration.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from goalscene.domain.errors import SceneFormatError, UnknownObjectError, choices_message
+from goalscene.domain.pddl_reader import Fact, ProblemText
+from goalscene.domain.types import Geometry, ObjectRole, Pose, Scene, SceneObject
+
+POSE_TOLERANCE = 1e-3  # [m] or [rad]: how closely an initial pose must match its pose symbol
+
+
+def bottom_offset(geometry: Geometry) -> float:
+    """How far [m] the lowest point of `geometry` lies below its model origin, along model z."""
+    kind = geometry.kind.value
+    if kind in ("box", "open_box"):
+        return geometry.size[2] / 2
+    if kind in ("cylinder", "open_cylinder"):
+        return geometry.size[1] / 2
+    if kind == "sphere":
+        return geometry.size[0]
+    from goalscene.domain.shapes import geometry_bounds  # STL / OBJ vertices without trimesh
+
+    return float(-geometry_bounds(geometry)[0, 2])
+
+
+def facts_by(init: tuple[Fact, ...], predicate: str) -> list[tuple[str, ...]]:
+    """The argument tuples of the facts of `predicate` in `init`, in order."""
+    return [f.args for f in init if f.predicate == predicate]
+
+
+def check_declared(
+    typed: Mapping[str, str],
+    objects: Mapping,
+    poses: Mapping[str, Pose],
+    geometries: Mapping[str, Geometry],
+    where: str,
+) -> None:
+    """Every object and symbol the problem declares (`typed`: name -> type) has its sidecar entry
+    (SceneFormatError), and every sidecar entry names one of the right type (UnknownObjectError)."""
+    roles = {r.value for r in ObjectRole}
+    for name, typ in typed.items():
+        if typ == "pose-symbol":
+            if name not in poses:
+                raise SceneFormatError(f"{where}: pose symbol '{name}' has no field pose.{name}")
+        elif typ == "geometry-symbol":
+            if name not in geometries:
+                raise SceneFormatError(f"{where}: geometry symbol '{name}' has no field geometry.{name}")
+        elif typ in roles:
+            if name not in objects:
+                raise SceneFormatError(f"{where}: object '{name}' has no field object.{name}")
+    for section, table, kind in (
+        ("object", objects, roles),
+        ("pose", poses, {"pose-symbol"}),
+        ("geometry", geometries, {"geometry-symbol"}),
+    ):
+        for name in table:
+            if typed.get(name) not in kind:
+                valid = [n for n, t in typed.items() if t in kind]
+                raise UnknownObjectError(f"{where}: {section}.{name}: " + choices_message(section, name, valid))
+
+
+def check_initial_world(text: ProblemText, initial: Scene, poses: Mapping[str, Pose], where: str) -> None:
+    """The sidecar's initial poses agree with :init: slot poses match, stacks go upwards."""
+    for obj, q in facts_by(text.init, "pose"):
+        if obj in initial.names and q in poses:
+            T = initial.get(obj).T_world_object
+            lift = Pose.from_xyz_rpy([0.0, 0.0, bottom_offset(initial.get(obj).geometry)])
+            if not T.isclose(poses[q] @ lift, atol=POSE_TOLERANCE):
+                raise SceneFormatError(
+                    f"{where}: object.{obj}: initial pose is not resting at pose.{q}, but :init says (pose {obj} {q})"
+                )
+    for obj, support in facts_by(text.init, "on"):
+        if text.objects.get(support) == "movable" and obj in initial.names and support in initial.names:
+            z_obj = initial.get(obj).T_world_object.translation[2]
+            z_sup = initial.get(support).T_world_object.translation[2]
+            if not z_obj > z_sup:
+                raise SceneFormatError(
+                    f"{where}: object.{obj}: :init says (on {obj} {support}) but it is not above {support}"
+                )
+            check_over(initial.get(obj), initial.get(support), where)
+    for name, typ in text.objects.items():
+        if typ != "movable":
+            continue
+        held = [
+            f
+            for f in text.init
+            if (f.predicate in ("on", "in") and f.args[:1] == (name,))
+            or (f.predicate == "has" and f.args[1:2] == (name,))
+        ]
+        if len(held) != 1:
+            raise SceneFormatError(
+                f"{text.name}: :init must put movable '{name}' in exactly one place (on, in or has), found {len(held)}"
+            )
+
+
+def check_over(obj: SceneObject, support: SceneObject, where: str) -> None:
+    """SceneFormatError unless `obj`'s centre (its bounding box's, in the world) lies over `support`'s
+    footprint: the xy extent [m] of support's model-frame bounding box placed in the world (within
+    POSE_TOLERANCE)."""
+    from goalscene.domain.shapes import geometry_bounds  # STL / OBJ vertices without trimesh
+
+    lo, hi = geometry_bounds(support.geometry)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    T = support.T_world_object
+    xy = (corners @ T.rotation.T + T.translation)[:, :2]
+    centre = (obj.T_world_object.matrix @ np.append(geometry_bounds(obj.geometry).mean(axis=0), 1.0))[:2]
+    if np.any(centre < xy.min(axis=0) - POSE_TOLERANCE) or np.any(centre > xy.max(axis=0) + POSE_TOLERANCE):
+        raise SceneFormatError(
+            f"{where}: object.{obj.name}: :init says (on {obj.name} {support.name}) but its centre "
+            f"({centre[0]:.3f}, {centre[1]:.3f}) m is not over {support.name}'s footprint "
+            f"(x {xy[:, 0].min():.3f}..{xy[:, 0].max():.3f}, y {xy[:, 1].min():.3f}..{xy[:, 1].max():.3f}) m"
+        )
