@@ -94,7 +94,7 @@ def test_bad_observations() -> None:
 
 def test_kinect_v1_holes_and_quantisation_are_data_not_errors():
     """A tilted plane as a Kinect v1 sees it (whole mm, disparity steps, hole blobs, dropouts)."""
-    from goalscene.perception.synthetic_v2 import degrade_kinect
+    from goalscene.perception.synthetic_v2_sensors import degrade_kinect
 
     n = np.array([0.0, -0.5, -1.0]) / np.linalg.norm([0.0, -0.5, -1.0])
     d = degrade_kinect(plane_depth(n, -0.9), np.random.default_rng(0))

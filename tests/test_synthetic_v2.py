@@ -8,6 +8,9 @@ import trimesh
 from goalscene.domain.types import CameraIntrinsics, Pose
 from goalscene.perception import synthetic_v2 as v2
 from goalscene.perception.synthetic import PRIMESENSE, _look_at, synthetic_frame
+from goalscene.perception.synthetic_v2_render import cast, raycaster, view_stats
+from goalscene.perception.synthetic_v2_sensors import SENSORS, degrade_kinect, projector_shadow
+from goalscene.perception.synthetic_v2_tabletop import support_labels
 
 K = CameraIntrinsics(200.0, 200.0, 79.5, 59.5, 160, 120)
 
@@ -34,7 +37,7 @@ def test_the_recipes_fix_the_mix_the_issue_asks_for():
     assert sum(x.occluded for x in r) == 3 and sum(x.distractors[1] > 0 for x in r) == 3
     assert sum(x.border for x in r) == 2 and sum(x.objects[0] >= 6 for x in r) == 2
     assert all(x.distractors[0] >= 1 for x in r if x.distractors[1] > 0)
-    assert {x.sensor for x in r} == set(v2.SENSORS) and any(x.container for x in r)
+    assert {x.sensor for x in r} == set(SENSORS) and any(x.container for x in r)
 
 
 def test_the_generated_set_has_the_mix_it_claims(scenes):
@@ -67,8 +70,8 @@ def test_visible_fraction_of_a_half_hidden_box():
     slab = ((0.05 * 0.7 / 0.95 * 2, 0.01, 0.15), (0.05 * 0.7 / 0.95, -0.3, 0.075))
     world = _world(a, slab)
     T_wc = _look_at(np.array([0.0, -1.0, 0.05]), np.array([0.0, 0.0, 0.05]))
-    scene = v2._raycaster(world)
-    view = v2._view_stats(scene, [v2._raycaster([w]) for w in world[:2]], K, T_wc)
+    scene = raycaster(world)
+    view = view_stats(scene, [raycaster([w]) for w in world[:2]], K, T_wc)
     assert view.visible[0] == pytest.approx(0.5, abs=0.06) and view.visible[1] == pytest.approx(1.0, abs=1e-9)
     assert not view.truncated.any()
 
@@ -76,13 +79,13 @@ def test_visible_fraction_of_a_half_hidden_box():
 def test_a_box_cut_by_the_right_border():
     world = _world(((0.1, 0.1, 0.1), (0.0, 0.0, 0.05)))
     T_wc = _look_at(np.array([0.0, -1.0, 0.05]), np.array([0.0, 0.0, 0.05]))
-    view = v2._view_stats(v2._raycaster(world), [v2._raycaster(world[:1])], K, T_wc)
+    view = view_stats(raycaster(world), [raycaster(world[:1])], K, T_wc)
     assert not view.truncated[0] and view.visible[0] == pytest.approx(1.0)
     # pan the camera so that the cube's centre lands on the right border: about half of it is cut
     a = -np.arctan((K.width - 0.5 - K.cx) / K.fx)
     c, s = np.cos(a), np.sin(a)
     T_wc = T_wc @ Pose.from_rt(np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]), np.zeros(3))
-    view = v2._view_stats(v2._raycaster(world), [v2._raycaster(world[:1])], K, T_wc)
+    view = view_stats(raycaster(world), [raycaster(world[:1])], K, T_wc)
     assert view.truncated[0] and view.visible[0] == pytest.approx(0.5, abs=0.05)
 
 
@@ -95,16 +98,16 @@ def test_stacked_and_in_container_labels():
         "beside": box + [0.8, 0, 0.05],
     }
     inner = (np.array([0.43, -0.07]), np.array([0.57, 0.07]), 0.06)
-    stacked, inside = v2.support_labels(pts, inner, floor=0.005)
+    stacked, inside = support_labels(pts, inner, floor=0.005)
     assert stacked == {"on_top"} and inside == {"in_box"}
 
 
 def test_projector_shadow_lies_beside_a_box_on_the_far_side_from_the_projector():
     world = _world(((0.1, 0.1, 0.2), (0.0, 0.0, 0.1)))
     T_wc = Pose.from_xyz_rpy([0, 0, 1.0], [np.pi, 0, 0])  # 1 m up, looking down; camera x = world x
-    scene = v2._raycaster(world)
-    depth, _ = v2._cast(scene, K, T_wc)
-    shadow = v2.projector_shadow(scene, depth, K, T_wc, baseline=0.075)
+    scene = raycaster(world)
+    depth, _ = cast(scene, K, T_wc)
+    shadow = projector_shadow(scene, depth, K, T_wc, baseline=0.075)
     row = shadow[int(K.cy)]
     u = np.arange(K.width)
     # the projector at x = +7.5 cm: on the table, x in (-8.1, -6.25) cm is lit by nobody and seen by the camera
@@ -115,7 +118,7 @@ def test_projector_shadow_lies_beside_a_box_on_the_far_side_from_the_projector()
 
 def test_kinect_v1_depth_is_quantised_in_disparity_and_millimetres():
     rng = np.random.default_rng(0)
-    d = v2.degrade_kinect(np.full((120, 160), 1.0, np.float32), rng)
+    d = degrade_kinect(np.full((120, 160), 1.0, np.float32), rng)
     mm = d[d > 0] * 1000
     assert np.allclose(mm, np.round(mm), atol=1e-3)
     steps = np.diff(np.unique(np.round(mm)))
