@@ -13,7 +13,7 @@ Layout read::
         depth/IIIIII.png             16-bit, depth [mm] = value * depth_scale
 
 The depth scale is read per image (1 for a Kinect v1 in mm, 0.1 for YCB-Video in 0.1 mm); a
-zero is a missing reading (Kinect v1 holes stay holes). Rotations as `frames.ROTATION_TOLERANCE`
+zero is a missing reading (Kinect v1 holes stay holes). Rotations as `frame_fields.ROTATION_TOLERANCE`
 says: rounded ones are projected onto SO(3) with one `RotationProjectedWarning` per scene file.
 Objects are named ``obj_NNNNNN`` and, for further instances of an object in one image,
 ``obj_NNNNNN_1``, ``obj_NNNNNN_2`` (in the order of scene_gt.json).
@@ -34,16 +34,9 @@ import numpy as np
 
 from goalscene.domain.errors import InputFileError, SceneFormatError
 from goalscene.domain.types import CameraIntrinsics, Pose
-from goalscene.perception.frames import (
-    Frame,
-    ObjectInfo,
-    _field,
-    _load_json,
-    _number,
-    checked_rotation,
-    note_projected,
-    read_png16,
-)
+from goalscene.perception.frame_fields import checked_rotation, get_field, get_number, load_json, note_projected
+from goalscene.perception.frames import Frame, ObjectInfo
+from goalscene.perception.png16 import read_png16
 
 TARGETS_FILE = "test_targets_bop19.json"
 _NAME = re.compile(r"^obj_(\d+)(?:_(\d+))?$")
@@ -78,7 +71,7 @@ class BopScene:
         scene_dir = Path(scene_dir)
         if not scene_dir.is_dir():
             raise InputFileError(f"BOP scene folder {scene_dir} does not exist")
-        cams = _load_json(scene_dir / "scene_camera.json")
+        cams = load_json(scene_dir / "scene_camera.json")
         if not isinstance(cams, dict):
             raise SceneFormatError(f"{scene_dir / 'scene_camera.json'}: the top level must be an object")
         models = Path(models_dir) if models_dir is not None else scene_dir.parent.parent / "models"
@@ -86,7 +79,7 @@ class BopScene:
         info: dict[int, list[dict]] = {}
         info_path = scene_dir / "scene_gt_info.json"
         if info_path.is_file():
-            raw = _load_json(info_path)
+            raw = load_json(info_path)
             if not isinstance(raw, dict) or not all(isinstance(v, list) for v in raw.values()):
                 raise SceneFormatError(f"{info_path}: must map image ids to lists")
             info = {int(k): v for k, v in raw.items()}
@@ -103,11 +96,11 @@ class BopScene:
         if key not in self.cameras:
             raise SceneFormatError(f"{cw}: no entry for image {key}")
         cam = self.cameras[key]
-        K = np.array(_field(cam, "cam_K", f"{cw}[{key}]"), dtype=np.float64)
+        K = np.array(get_field(cam, "cam_K", f"{cw}[{key}]"), dtype=np.float64)
         if K.size != 9:
             raise SceneFormatError(f"{cw}[{key}]: field 'cam_K' must have 9 numbers")
         K = K.reshape(3, 3)
-        scale_mm = _number(cam, "depth_scale", f"{cw}[{key}]")
+        scale_mm = get_number(cam, "depth_scale", f"{cw}[{key}]")
         depth_path = self.scene_dir / "depth" / f"{int(image_id):06d}.png"
         if not depth_path.is_file():
             raise InputFileError(f"depth image {depth_path} is missing")
@@ -156,7 +149,7 @@ def _read_scene_gt(path: Path) -> dict[int, list[tuple[int, Pose]]]:
     Rotations within tolerance are projected onto SO(3), with one note for the file."""
     if not path.exists():
         return {}
-    raw = _load_json(path)
+    raw = load_json(path)
     if not isinstance(raw, dict):
         raise SceneFormatError(f"{path}: must map image ids to lists of object poses")
     out: dict[int, list[tuple[int, Pose]]] = {}
@@ -167,12 +160,12 @@ def _read_scene_gt(path: Path) -> dict[int, list[tuple[int, Pose]]]:
         poses = []
         for i, e in enumerate(entries):
             ew = f"{path}[{key}][{i}]"
-            obj_id = _field(e, "obj_id", ew)
+            obj_id = get_field(e, "obj_id", ew)
             if isinstance(obj_id, bool) or not isinstance(obj_id, int) or obj_id < 0:
                 raise SceneFormatError(f"{ew}: field 'obj_id' must be a non-negative integer, got {obj_id!r}")
             try:
-                R = np.array(_field(e, "cam_R_m2c", ew), dtype=np.float64)
-                t = np.array(_field(e, "cam_t_m2c", ew), dtype=np.float64)
+                R = np.array(get_field(e, "cam_R_m2c", ew), dtype=np.float64)
+                t = np.array(get_field(e, "cam_t_m2c", ew), dtype=np.float64)
             except (TypeError, ValueError):
                 raise SceneFormatError(f"{ew}: 'cam_R_m2c' and 'cam_t_m2c' must be lists of numbers") from None
             if R.size != 9 or t.size != 3 or not np.all(np.isfinite(t)):
@@ -226,7 +219,8 @@ def write_bop_scene(
     where `Frame.object_info` has them (not the border cut: BOP says it by ``bbox_obj``, the whole
     silhouette's box, which a Frame does not hold), and each object's model (scaled to mm) once into
     ``DATASET/models`` as ``obj_NNNNNN.ply``; `obj_ids` maps the frames' object names to BOP ids."""
-    from goalscene.perception.frames import load_meshes, write_png16
+    from goalscene.perception.frame_meshes import load_meshes
+    from goalscene.perception.png16 import write_png16
 
     root = Path(dataset_dir)
     scene = root / split / f"{int(scene_id):06d}"
@@ -286,7 +280,7 @@ class ImageTargets:
 def read_targets(path: str | os.PathLike) -> list[ImageTargets]:
     """A BOP targets file (``test_targets_bop19.json``) grouped by image, in file order."""
     path = Path(path)
-    raw = _load_json(path)
+    raw = load_json(path)
     if not isinstance(raw, list):
         raise SceneFormatError(f"{path}: must be a list of targets")
     grouped: dict[tuple[int, int], dict[int, int]] = {}
@@ -294,7 +288,7 @@ def read_targets(path: str | os.PathLike) -> list[ImageTargets]:
         tw = f"{path}[{i}]"
         vals = []
         for key in ("scene_id", "im_id", "obj_id", "inst_count"):
-            v = _field(t, key, tw)
+            v = get_field(t, key, tw)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise SceneFormatError(f"{tw}: field '{key}' must be a non-negative integer, got {v!r}")
             vals.append(v)

@@ -23,10 +23,11 @@ BOP scenes (https://bop.felk.cvut.cz) are read by `goalscene.perception.bop` (`r
 here forwards to it): poses in metres, models in millimetres on disk (`Frame.model_scales`), the
 visible fraction and border cut of each object in `Frame.object_info`.
 
-Rotations: a stored rotation within `ROTATION_TOLERANCE` of orthonormal (the largest entry of
-``R R^T - I``; BOP files round theirs, LM-O's are up to 2e-3 off) is projected onto SO(3) by SVD,
-and a `RotationProjectedWarning` says so once per file where one was more than `ROTATION_NOTE` off
-(less is float rounding); beyond the tolerance the field is a `SceneFormatError`.
+Rotations, field checks and JSON reading: `perception.frame_fields` (rotations within
+`ROTATION_TOLERANCE` of orthonormal are projected onto SO(3), with a `RotationProjectedWarning`).
+Meshes of a frame's objects: `perception.frame_meshes.load_meshes`; safe writes:
+`domain.fileio`. Those names, and the 16-bit PNG codec (`perception.png16`), are importable from
+here too.
 
 Errors: a missing file raises `InputFileError`; a bad field `SceneFormatError` naming the field;
 a depth with no valid pixel `ObservationError`.
@@ -36,24 +37,43 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from goalscene.domain.errors import InputFileError, ObservationError, SceneFormatError
+from goalscene.domain.fileio import atomic_write, make_folder
 from goalscene.domain.types import CameraIntrinsics, Pose
+from goalscene.perception.frame_fields import (
+    ROTATION_NOTE,
+    ROTATION_TOLERANCE,
+    RotationProjectedWarning,
+    get_field,
+    get_number,
+    get_pose,
+    load_json,
+    note_projected,
+)
+from goalscene.perception.frame_meshes import load_meshes
 from goalscene.perception.png16 import read_png16, write_png16
 
-ROTATION_TOLERANCE = 1e-2  # largest |(R R^T - I)_ij| projected onto SO(3); beyond it, an error
-ROTATION_NOTE = 1e-4  # projections beyond this error are noted (below it: float rounding, silent)
-
-
-class RotationProjectedWarning(UserWarning):
-    """Stored rotations were slightly off orthonormal (rounded) and were projected onto SO(3)."""
+__all__ = [
+    "ROTATION_NOTE",
+    "ROTATION_TOLERANCE",
+    "Frame",
+    "ObjectInfo",
+    "RotationProjectedWarning",
+    "atomic_write",
+    "load_frame",
+    "load_meshes",
+    "make_folder",
+    "read_bop_frame",
+    "read_frame",
+    "read_png16",
+    "write_frame",
+    "write_png16",
+]
 
 
 @dataclass(frozen=True)
@@ -110,94 +130,6 @@ class Frame:
         return float(self.model_scales.get(name, 1.0))
 
 
-# --- field validation -------------------------------------------------------------------------
-
-
-def _field(obj: dict, key: str, where: str):
-    if not isinstance(obj, dict) or key not in obj:
-        raise SceneFormatError(f"{where}: missing field '{key}'")
-    return obj[key]
-
-
-def _number(obj: dict, key: str, where: str, positive: bool = True) -> float:
-    v = _field(obj, key, where)
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or (positive and v <= 0):
-        raise SceneFormatError(f"{where}: field '{key}' must be a {'positive ' if positive else ''}number, got {v!r}")
-    return float(v)
-
-
-def rotation_error(R: np.ndarray) -> float:
-    """The largest entry of |R R^T - I| of a (3, 3) matrix: 0 for a rotation."""
-    R = np.asarray(R, dtype=np.float64)
-    return float(np.max(np.abs(R @ R.T - np.eye(3))))
-
-
-def project_to_so3(R: np.ndarray) -> np.ndarray:
-    """The rotation nearest (3, 3) `R` in the Frobenius norm: U V^T of its SVD, det +1."""
-    U, _, Vt = np.linalg.svd(np.asarray(R, dtype=np.float64))
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
-    return U @ D @ Vt
-
-
-def checked_rotation(R: np.ndarray, where: str, key: str) -> tuple[np.ndarray, float]:
-    """(R projected onto SO(3), how far off it was) for a stored rotation within
-    `ROTATION_TOLERANCE`; a SceneFormatError naming `key` beyond it or for a reflection."""
-    R = np.asarray(R, dtype=np.float64)
-    if R.shape != (3, 3) or not np.all(np.isfinite(R)):
-        raise SceneFormatError(f"{where}: field '{key}' must hold a finite 3x3 rotation")
-    err = rotation_error(R)
-    if err > ROTATION_TOLERANCE or np.linalg.det(R) <= 0:
-        raise SceneFormatError(
-            f"{where}: field '{key}' is not a rotation (R R^T is {err:.1e} from the identity, "
-            f"det {np.linalg.det(R):.3f}; tolerance {ROTATION_TOLERANCE:g})"
-        )
-    return (project_to_so3(R) if err > 0 else R), err
-
-
-def note_projected(where: str, count: int, worst: float) -> None:
-    """One RotationProjectedWarning for `count` rotations of `where` projected onto SO(3), the
-    worst `worst` off (none where that is float rounding, below `ROTATION_NOTE`)."""
-    if count and worst > ROTATION_NOTE:
-        warnings.warn(
-            f"{where}: {count} rotation(s) up to {worst:.1e} from orthonormal projected onto SO(3) "
-            f"(tolerance {ROTATION_TOLERANCE:g})",
-            RotationProjectedWarning,
-            stacklevel=3,
-        )
-
-
-def _pose(value, where: str, key: str, projected: list[float] | None = None) -> Pose:
-    """A rigid transform from a 4x4 list; a slightly non-orthonormal rotation is projected (its
-    error appended to `projected`, or noted at once when that is None)."""
-    try:
-        m = np.array(value, dtype=np.float64)
-        if m.shape != (4, 4) or not np.all(np.isfinite(m)):
-            raise ValueError(f"shape {m.shape}")
-        if not np.allclose(m[3], [0, 0, 0, 1]):
-            raise ValueError("its last row is not 0 0 0 1")
-    except (TypeError, ValueError) as exc:
-        raise SceneFormatError(f"{where}: field '{key}' must be a 4x4 rigid transform ({exc})") from None
-    R, err = checked_rotation(m[:3, :3], where, key)
-    if err > 1e-9:
-        m[:3, :3] = R
-        if projected is None:
-            note_projected(where, 1, err)
-        else:
-            projected.append(err)
-    return Pose(m)
-
-
-def _load_json(path: Path):
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise InputFileError(f"cannot read {path}: {exc.strerror or exc}") from None
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise SceneFormatError(f"{path}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
-
-
 # --- frame folder -----------------------------------------------------------------------------
 
 
@@ -209,22 +141,22 @@ def read_frame(folder: str | os.PathLike) -> Frame:
     meta_path = folder / "frame.json"
     if not meta_path.is_file():
         raise InputFileError(f"{meta_path} is missing")
-    meta = _load_json(meta_path)
+    meta = load_json(meta_path)
     where = str(meta_path)
     if not isinstance(meta, dict):
         raise SceneFormatError(f"{where}: the top level must be an object")
-    width = _field(meta, "width", where)
-    height = _field(meta, "height", where)
+    width = get_field(meta, "width", where)
+    height = get_field(meta, "height", where)
     for key, v in (("width", width), ("height", height)):
         if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
             raise SceneFormatError(f"{where}: field '{key}' must be a positive integer, got {v!r}")
-    intr = _field(meta, "intrinsics", where)
+    intr = get_field(meta, "intrinsics", where)
     iw = f"{where}: intrinsics"
     intrinsics = CameraIntrinsics(
-        _number(intr, "fx", iw),
-        _number(intr, "fy", iw),
-        _number(intr, "cx", iw, False),
-        _number(intr, "cy", iw, False),
+        get_number(intr, "fx", iw),
+        get_number(intr, "fy", iw),
+        get_number(intr, "cx", iw, False),
+        get_number(intr, "cy", iw, False),
         width,
         height,
     )
@@ -247,7 +179,7 @@ def read_frame(folder: str | os.PathLike) -> Frame:
             raise SceneFormatError(f"{depth_path}: not a readable .npy array ({exc})") from None
         depth = np.asarray(depth, dtype=np.float32)
     else:
-        scale = _number(meta, "depth_scale", where)
+        scale = get_number(meta, "depth_scale", where)
         depth = read_png16(depth_path).astype(np.float32) * np.float32(scale)
     if depth.shape != (height, width):
         raise SceneFormatError(
@@ -257,7 +189,7 @@ def read_frame(folder: str | os.PathLike) -> Frame:
     projected: list[float] = []
     T_world_camera = None
     if meta.get("T_world_camera") is not None:
-        T_world_camera = _pose(meta["T_world_camera"], where, "T_world_camera", projected)
+        T_world_camera = get_pose(meta["T_world_camera"], where, "T_world_camera", projected)
 
     gt: dict[str, Pose] = {}
     models: dict[str, Path] = {}
@@ -266,7 +198,7 @@ def read_frame(folder: str | os.PathLike) -> Frame:
         raise SceneFormatError(f"{where}: field 'objects' must be a list")
     for i, obj in enumerate(objects):
         ow = f"{where}: objects[{i}]"
-        name = _field(obj, "name", ow)
+        name = get_field(obj, "name", ow)
         if not isinstance(name, str) or not name:
             raise SceneFormatError(f"{ow}: field 'name' must be a non-empty string")
         if name in gt or name in models:
@@ -276,38 +208,9 @@ def read_frame(folder: str | os.PathLike) -> Frame:
                 raise SceneFormatError(f"{ow}: field 'mesh' must be a path")
             models[name] = (folder / obj["mesh"]).resolve()
         if obj.get("T_camera_object") is not None:
-            gt[name] = _pose(obj["T_camera_object"], ow, "T_camera_object", projected)
+            gt[name] = get_pose(obj["T_camera_object"], ow, "T_camera_object", projected)
     note_projected(where, len(projected), max(projected, default=0.0))
     return Frame(depth, intrinsics, T_world_camera, gt, models, {}, source=str(folder))
-
-
-def make_folder(folder: str | os.PathLike, what: str = "cannot create a folder") -> Path:
-    """`folder` and its parents created (an existing folder is fine); a regular file or another
-    obstacle in the way is an InputFileError (exit 3) naming what is in the way, not a traceback."""
-    folder = Path(folder)
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except (FileExistsError, NotADirectoryError):
-        blocker = next((p for p in (folder, *folder.parents) if p.exists() and not p.is_dir()), folder)
-        raise InputFileError(f"{what}: {blocker} is a file, not a folder") from None
-    except PermissionError as exc:
-        raise InputFileError(f"{what}: {folder}: {exc.strerror}") from None
-    return folder
-
-
-def atomic_write(path: str | os.PathLike, write) -> None:
-    """Call `write(tmp)` on a temporary file beside `path`, then rename it over `path`: a failed
-    write leaves whatever was at `path` untouched."""
-    path = Path(path)
-    make_folder(path.parent, f"cannot write {path}")
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix or ".tmp")
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def write_frame(frame: Frame, folder: str | os.PathLike, *, depth_scale: float | None = 0.0001) -> Path:
@@ -371,50 +274,7 @@ def load_frame(spec: str | os.PathLike) -> Frame:
     if head and tail.isdigit() and Path(head).is_dir():
         return read_bop_frame(head, int(tail))
     if p.is_dir() and (p / "scene_camera.json").exists():
-        cams = _load_json(p / "scene_camera.json")
+        cams = load_json(p / "scene_camera.json")
         first = min(int(k) for k in cams) if isinstance(cams, dict) and cams else 0
         return read_bop_frame(p, first)
     return read_frame(p)
-
-
-_MESHES: dict[tuple, Any] = {}  # (resolved path, mtime_ns, size) -> trimesh mesh as read
-
-
-def _read_mesh(path: Path):
-    """The mesh at `path`, parsed once per process and file version (a changed file is read
-    again); a copy each call, so a caller may scale or move it."""
-    import trimesh
-
-    st = path.stat()
-    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
-    if key not in _MESHES:
-        try:
-            mesh = trimesh.load(path, force="mesh", process=False)
-        except Exception as exc:
-            raise SceneFormatError(f"{path}: not a readable mesh ({exc})") from None
-        if len(getattr(mesh, "faces", ())) == 0:
-            raise SceneFormatError(f"{path}: not a readable mesh (no triangles)")
-        if len(_MESHES) >= 64:  # a long-running process with many models keeps the latest 64
-            _MESHES.pop(next(iter(_MESHES)))
-        _MESHES[key] = mesh
-    return _MESHES[key].copy()
-
-
-def load_meshes(frame: Frame, names) -> dict:
-    """trimesh meshes [m] for `names` from the frame's model paths (UnknownObjectError if absent);
-    each file is parsed once per process (the look-again loop reads the same models every frame)."""
-    from goalscene.domain.errors import UnknownObjectError, choices_message
-
-    out = {}
-    for n in names:
-        if n not in frame.model_paths:
-            raise UnknownObjectError(choices_message("object", n, list(frame.model_paths)))
-        path = Path(frame.model_paths[n])
-        if not path.is_file():
-            raise InputFileError(f"mesh {path} of object {n!r} is missing")
-        mesh = _read_mesh(path)
-        s = frame.mesh_scale(n)
-        if s != 1.0:
-            mesh.apply_scale(s)
-        out[n] = mesh
-    return out
