@@ -26,7 +26,8 @@ pixels inside their object's box that hold an observed depth, and the scoring pa
 covered pixel it reads, so the z-buffer is never cleared as a whole; an uncovered pixel scores 0
 (the static scene, already in the background total) at the cost of one read; the nearest face's
 exact depth comes from a precomputed (normal, offset) plane per face. Triangles reaching behind
-1 mm of the camera are dropped.
+1 mm of the camera are dropped. The triangles it reads, with each face's plane and each object's
+culling side, are prepared by `perception.raster_triangles`.
 
 `pixel_stride` s > 1 scores only the pixels whose u and v are multiples of s (a coarse grid of the
 full-resolution observation, s^2 times fewer rays; the sums then run over that grid only, about
@@ -49,6 +50,7 @@ from goalscene.perception.kernels import likelihood as kernels
 from goalscene.perception.kernels import shared as shared_kernels
 from goalscene.perception.models import ModelLibrary
 from goalscene.perception.observation import clean_depth
+from goalscene.perception.raster_triangles import raster_triangles
 from goalscene.perception.renderer import SceneRenderer
 from goalscene.perception.static_scene import StaticScene
 
@@ -94,26 +96,6 @@ class LikelihoodResult:
     d1: np.ndarray
     d2: np.ndarray
     log_weight: np.ndarray
-
-
-def cull_side(mesh) -> int:
-    """+1 if the trimesh `mesh` is closed with outward faces (back faces may be culled), -1 if closed
-    with inward ones, 0 if not closed or not consistently wound (never cull)."""
-    if not (mesh.is_watertight and mesh.is_winding_consistent):
-        return 0
-    v = float(mesh.volume)
-    return 1 if v > 0 else (-1 if v < 0 else 0)
-
-
-def face_planes(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(F, 4) float32 per face: its unit normal n (right-handed winding) and offset w = n . a [m] in
-    the model frame, so its plane is n . x = w; zeros for a degenerate face."""
-    v = np.asarray(vertices, dtype=np.float64)
-    a, b, c = (v[faces[:, i]] for i in range(3))
-    n = np.cross(b - a, c - a)
-    ln = np.linalg.norm(n, axis=1, keepdims=True)
-    n = np.where(ln > 0, n / np.where(ln > 0, ln, 1.0), 0.0)
-    return np.hstack([n, np.einsum("ij,ij->i", n, a)[:, None]]).astype(np.float32)
 
 
 class SceneLikelihood:
@@ -197,26 +179,14 @@ class SceneLikelihood:
 
     def _build_raster(self, models: ModelLibrary, dev) -> None:
         """The K objects' triangles concatenated (slot of each), and the (P, H*W) z-buffer."""
-        pts, tris, slot, base = [], [], [], 0
-        for k, name in enumerate(self.object_names):
-            v, f = models.vertices(name), models.faces(name)
-            pts.append(v)
-            tris.append(f + base)
-            slot.append(np.full(len(f), k, dtype=np.int32))
-            base += len(v)
-        self._points: wp.array = wp.array(np.concatenate(pts), dtype=wp.vec3, device=dev)
-        self._tris: wp.array = wp.array(np.concatenate(tris).astype(np.int32), dtype=wp.vec3i, device=dev)
-        self._tri_slot: wp.array = wp.array(np.concatenate(slot), dtype=int, device=dev)
+        tri = raster_triangles(models, self.object_names)
+        self._points: wp.array = wp.array(tri.points, dtype=wp.vec3, device=dev)
+        self._tris: wp.array = wp.array(tri.triangles, dtype=wp.vec3i, device=dev)
+        self._tri_slot: wp.array = wp.array(tri.slot, dtype=int, device=dev)
         kin = self.intrinsics
         self._zbuf = wp.zeros((self.max_particles, kin.height * kin.width), dtype=wp.uint64, device=dev)
-        self._cull: wp.array = wp.array(
-            np.array([cull_side(models.mesh(n)) for n in self.object_names], dtype=np.int32), dtype=int, device=dev
-        )
-        self._face_planes: wp.array = wp.array(
-            np.concatenate([face_planes(models.vertices(n), models.faces(n)) for n in self.object_names]),
-            dtype=wp.vec4,
-            device=dev,
-        )
+        self._cull: wp.array = wp.array(tri.cull, dtype=int, device=dev)
+        self._face_planes: wp.array = wp.array(tri.face_planes, dtype=wp.vec4, device=dev)
         # the scoring pass keeps the buffer empty between iterations itself: start it empty
         wp.launch(
             shared_kernels.fill_uint64,

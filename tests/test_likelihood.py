@@ -238,7 +238,7 @@ def test_raster_culls_closed_models_only_and_leaves_its_buffer_empty(meshes) -> 
     after the observation changes between iterations."""
     import trimesh
 
-    from goalscene.perception.likelihood import cull_side, face_planes
+    from goalscene.perception.raster_triangles import cull_side, face_planes
 
     assert [cull_side(m) for m in meshes.values()] == [1, 1, 1]
     inverted = meshes["box"].copy()
