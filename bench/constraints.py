@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib
 import importlib.util
 import subprocess
 import sys
@@ -95,7 +96,7 @@ def _revision(rev: str):
         old_host = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(old_host)
         key = "goalscene.perception.kernels.constraints"
-        new_kernels = sys.modules[key]
+        new_kernels = importlib.import_module(key)
         sys.modules[key] = old_kernels  # the host binds its kernel module when a ConstraintKernel is made
         kernels_pkg.constraints = old_kernels  # type: ignore[attr-defined]
         try:
