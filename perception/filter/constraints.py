@@ -1,8 +1,8 @@
 """The filter's physical constraints: a hypothesis whose object sinks into the table, into a known
 static part (table, shelf, bin: `shapes.StaticSolids`) or into another object beyond a tolerance,
-or whose object is out of view or wholly hidden behind the observed surface, is infeasible. `ConstraintKernel` (Warp, one launch per batch) is the one the
-filter uses; `violation_reference` (NumPy) is the definition it is tested against; `constrain`
-turns violations into scores.
+or whose object is out of view or wholly hidden behind the observed surface, is infeasible.
+`ConstraintKernel` (Warp, one launch per batch) is the one the filter uses; `violation_reference`
+(NumPy) is the definition it is tested against; `constrain` turns violations into scores.
 
 Both are conservative, so that a true pose is not rejected: the depth of one object in another
 is a lower bound on the translation that separates them, r_b(x) - sdf_a(x) at b's solid probes x
@@ -31,9 +31,9 @@ from goalscene.perception.support import SupportPlane, depth_points
 class ConstraintKernel:
     """`violation_reference` as one Warp launch (`kernels.constraints.scene_violation`) on `device`,
     tolerating `penetration` [m] into another object or a `static` primitive (None: none) and
-    `table` [m] into the plane: the shape priors, static parts, plane and depth uploaded once; per call only the poses go over, into buffers
-    made for `capacity` scenes that grow to the largest batch seen (no per-iteration allocation
-    beyond that)."""
+    `table` [m] into the plane: the shape priors, static parts, plane and depth uploaded once; per
+    call only the poses go over, into buffers made for `capacity` scenes that grow to the largest
+    batch seen (no per-iteration allocation beyond that)."""
 
     def __init__(
         self,

@@ -132,8 +132,9 @@ def deepest_solid(
 ) -> float:
     """The least `sdf_bound` minus own depth [m] of object b's solid probes solid[start:end]
     (model frame, posed (Rb, tb); depths solid_depth[start:end] inside b) in object a's
-    signed-distance grid (posed (Ra, ta); a's bounding `radius`): minus a lower bound on the translation that separates
-    the two (a probe at depth r_b in b and r_a in a centres two overlapping balls, one in each)."""
+    signed-distance grid (posed (Ra, ta); a's bounding `radius`): minus a lower bound on the
+    translation that separates the two (a probe at depth r_b in b and r_a in a centres two
+    overlapping balls, one in each)."""
     RaT = wp.transpose(Ra)
     R = RaT * Rb
     t = RaT * (tb - ta)
