@@ -23,31 +23,24 @@ from goalscene.domain import TABLETOP_DOMAIN
 from goalscene.domain.errors import SceneFormatError, UnknownObjectError, choices_message
 from goalscene.domain.pddl_reader import (  # the PDDL reader's names, importable from here as before
     Fact,
-    ProblemText,
-    SExpr,
     check_goal_objects,
     goal_facts,
-    goal_object_names,
     parse_sexpr,
     read_problem_text,
     read_text,
 )
-from goalscene.domain.scene_checks import POSE_TOLERANCE, bottom_offset, check_declared, check_initial_world, facts_by
+from goalscene.domain.scene_checks import bottom_offset, check_declared, check_initial_world, facts_by
 from goalscene.domain.sidecar_fields import check_keys, geometry_entry, grasp_rows, pose_entry, slot_entries, sub_table
 from goalscene.domain.types import Geometry, ObjectRole, Pose, Scene, SceneObject
 
 __all__ = [
     "FRAMES",
-    "POSE_TOLERANCE",
     "SIDECAR_SUFFIX",
     "Fact",
     "GoalScene",
-    "ProblemText",
-    "SExpr",
     "bottom_offset",
     "check_goal_objects",
     "goal_facts",
-    "goal_object_names",
     "load_goal_scene",
     "parse_sexpr",
     "read_problem_text",

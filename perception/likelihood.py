@@ -376,7 +376,3 @@ class SceneLikelihood:
     def render(self, T_camera_objects: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Depth (P, H, W) float32 [m] (0 = no hit) and unit normals (P, H, W, 3), camera frame."""
         return self.renderer.render(T_camera_objects)
-
-    def regions(self, T_camera_objects: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Per-object sphere boxes (P, K, 4) and per-particle ROI boxes (P, 4), for inspection."""
-        return self.renderer.regions(T_camera_objects)
