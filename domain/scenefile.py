@@ -23,6 +23,7 @@ from goalscene.domain import TABLETOP_DOMAIN
 from goalscene.domain.errors import SceneFormatError, UnknownObjectError, choices_message
 from goalscene.domain.pddl_reader import (  # the PDDL reader's names, importable from here as before
     Fact,
+    ProblemText,
     check_goal_objects,
     goal_facts,
     parse_sexpr,
@@ -136,25 +137,61 @@ def load_goal_scene(problem: str | Path) -> GoalScene:
     base = sidecar.parent
 
     domain_path = _domain_path(data.get("domain"), base, where)
+    geometries, hand_picked = _geometries(sub_table(data, "geometry", where), base, where)
+    poses, slot_sizes = slot_entries(sub_table(data, "pose", where), where)
+    objects = sub_table(data, "object", where)
+    check_declared(text.objects, objects, poses, geometries, where)
+    initial, models, grasps = _objects(objects, text, geometries, hand_picked, where)
+    check_initial_world(text, initial, poses, where)
+    perceived = _perceived(sub_table(data, "perceived", where), objects, where)
 
+    return GoalScene(
+        name=text.name or problem.stem,
+        problem=problem.resolve(),
+        domain=domain_path,
+        sidecar=sidecar.resolve(),
+        initial=initial,
+        poses=MappingProxyType(poses),
+        geometries=MappingProxyType(geometries),
+        init=text.init,
+        goal=goal_facts(text.goal, str(problem), text.goal_lines),
+        models=MappingProxyType(models),
+        slot_sizes=MappingProxyType(slot_sizes),
+        frame=frame,
+        perceived=MappingProxyType(perceived),
+        grasps=MappingProxyType(grasps),
+    )
+
+
+Grasps = tuple[tuple[float, ...], ...]  # hand-picked grasp rows (`GoalScene.grasps`)
+
+
+def _geometries(table: Mapping, base: Path, where: str) -> tuple[dict[str, Geometry], dict[str, Grasps]]:
+    """Geometry symbol -> its shape, and -> its hand-picked grasp rows where it lists any."""
     geometries: dict[str, Geometry] = {}
-    hand_picked: dict[str, tuple[tuple[float, ...], ...]] = {}  # geometry symbol -> grasp rows
-    for name, entry in sub_table(data, "geometry", where).items():
+    hand_picked: dict[str, Grasps] = {}
+    for name, entry in table.items():
         entry = dict(entry) if isinstance(entry, dict) else {}
         if "grasps" in entry:
             hand_picked[name] = grasp_rows(entry.pop("grasps"), f"{where}: geometry.{name}.grasps")
         geometries[name] = geometry_entry(entry, base, f"{where}: geometry.{name}")
-    poses, slot_sizes = slot_entries(sub_table(data, "pose", where), where)
+    return geometries, hand_picked
 
-    objects = sub_table(data, "object", where)
-    typed = text.objects
+
+def _objects(
+    objects: Mapping,
+    text: ProblemText,
+    geometries: Mapping[str, Geometry],
+    hand_picked: Mapping[str, Grasps],
+    where: str,
+) -> tuple[Scene, dict[str, str], dict[str, Grasps]]:
+    """The initial world of the sidecar's `[object.*]` entries (each geometry as :init's `geom`
+    says), every object's model name, and the grasp rows of those whose geometry lists some."""
     roles = {r.value: r for r in ObjectRole}
     geom_of: dict[str, str] = {args[0]: args[1] for args in facts_by(text.init, "geom")}
     scene_objects = []
-    check_declared(typed, objects, poses, geometries, where)
-
     models: dict[str, str] = {}
-    grasps: dict[str, tuple[tuple[float, ...], ...]] = {}
+    grasps: dict[str, Grasps] = {}
     for name, entry in objects.items():
         at = f"{where}: object.{name}"
         if not isinstance(entry, dict):
@@ -173,13 +210,16 @@ def load_goal_scene(problem: str | Path) -> GoalScene:
             raise SceneFormatError(
                 f"{at}.geometry: '{symbol}' but the problem's :init says (geom {name} {geom_of.get(name)})"
             )
-        scene_objects.append(SceneObject(name, roles[typed[name]], geometries[symbol], pose_entry(entry, at)))
+        scene_objects.append(SceneObject(name, roles[text.objects[name]], geometries[symbol], pose_entry(entry, at)))
         if symbol in hand_picked:
             grasps[name] = hand_picked[symbol]
-    initial = Scene(tuple(scene_objects))
-    check_initial_world(text, initial, poses, where)
+    return Scene(tuple(scene_objects)), models, grasps
+
+
+def _perceived(table: Mapping, objects: Mapping, where: str) -> dict[str, Pose]:
+    """The perceived poses T_world_object of a grounded scene (`[perceived.<object>]`)."""
     perceived = {}
-    for name, entry in sub_table(data, "perceived", where).items():
+    for name, entry in table.items():
         at = f"{where}: perceived.{name}"
         if name not in objects:
             raise UnknownObjectError(f"{at}: " + choices_message("object", name, list(objects)))
@@ -187,20 +227,4 @@ def load_goal_scene(problem: str | Path) -> GoalScene:
             raise SceneFormatError(f"{at} must be a table")
         check_keys(entry, {"xyz", "rpy"}, at)
         perceived[name] = pose_entry(entry, at)
-
-    return GoalScene(
-        name=text.name or problem.stem,
-        problem=problem.resolve(),
-        domain=domain_path,
-        sidecar=sidecar.resolve(),
-        initial=initial,
-        poses=MappingProxyType(poses),
-        geometries=MappingProxyType(geometries),
-        init=text.init,
-        goal=goal_facts(text.goal, str(problem), text.goal_lines),
-        models=MappingProxyType(models),
-        slot_sizes=MappingProxyType(slot_sizes),
-        frame=frame,
-        perceived=MappingProxyType(perceived),
-        grasps=MappingProxyType(grasps),
-    )
+    return perceived
