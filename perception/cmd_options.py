@@ -76,10 +76,18 @@ def add_estimator_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--device", default="cpu", help="Warp device for the likelihood: cpu, cuda, cuda:0")
     p.add_argument(
-        "--particles", type=_int_at_least(2), default=None, metavar="N", help="particles, >= 2 (default 625)"
+        "--particles",
+        type=_int_at_least(2),
+        default=None,
+        metavar="N",
+        help="particles, >= 2 (default: the device's, FilterParams.for_device: 40 on the CPU, 100 on CUDA; run: 50)",
     )
     p.add_argument(
-        "--iterations", type=_int_at_least(1), default=None, metavar="N", help="filter iterations, >= 1 (default 400)"
+        "--iterations",
+        type=_int_at_least(1),
+        default=None,
+        metavar="N",
+        help="filter iterations, >= 1 (default: the device's: 30 on the CPU, 60 on CUDA; run: 40)",
     )
     p.add_argument(
         "--resolution",
