@@ -99,9 +99,9 @@ def test_the_penetration_depth_is_never_deeper_than_the_exact_meshes(a, b):
     T = _touching_pairs(pa, sdf_a, pb, sdf_b, np.random.default_rng(3), 40)
     exact = np.array([_probe_depth(pa, sdf_a, s[0], pb, sdf_b, s[1]) for s in T])
     frame, plane = _empty_view([pa, pb])
-    kernel = ConstraintKernel([pa, pb], plane, frame, 0.0, penetration=0.0, table=0.0)
+    kernel = ConstraintKernel([pa, pb], plane, frame, 0.0, penetration=0.0, table=0.0, interior=True)
     fast = kernel(T, np.ones((len(T), 2), bool))
-    ref = violation_reference([pa, pb], plane, frame, T, 0.0, 0.0)
+    ref = violation_reference([pa, pb], plane, frame, T, 0.0, 0.0, interior=True)
     assert np.mean(exact > 0.005) > 0.4  # most pairs really interpenetrate
     for est in (fast, ref):
         assert np.all(est <= exact + EPS), (est - exact).max()

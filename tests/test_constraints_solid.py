@@ -31,12 +31,14 @@ def _empty_view() -> tuple[Frame, SupportPlane]:
     return frame, SupportPlane(n, 20.0, 1.0, support_frame(n, 20.0))
 
 
-def _both(priors, T, static=None, tol=TOL) -> np.ndarray:
-    """The kernel's violations (P,) of scenes T, checked against the NumPy twin."""
+def _both(priors, T, static=None, tol=TOL, interior=True) -> np.ndarray:
+    """The kernel's violations (P,) of scenes T, checked against the NumPy twin (`interior`: the
+    test between objects reads the interior probes too; off by default in the filter)."""
     frame, plane = _empty_view()
-    kernel = ConstraintKernel(priors, plane, frame, 0.0, penetration=tol, table=tol, static=static)
+    kernel = ConstraintKernel(priors, plane, frame, 0.0, penetration=tol, table=tol, static=static, interior=interior)
     fast = kernel(T, np.ones(T.shape[:2], bool))
-    np.testing.assert_allclose(fast, violation_reference(priors, plane, frame, T, 0.0, tol, static=static), atol=EPS)
+    ref = violation_reference(priors, plane, frame, T, 0.0, tol, static=static, interior=interior)
+    np.testing.assert_allclose(fast, ref, atol=EPS)
     return fast
 
 
@@ -81,6 +83,18 @@ def test_two_blocks_5mm_apart_read_their_45mm_overlap_which_surface_probes_miss(
     surface = ShapePrior(block, n_interior=0)  # the surface probes alone: within 5 mm of each other's surface
     assert len(surface.solid) == len(surface.probe)
     assert _both([surface, surface], T, tol=0.0)[0] == pytest.approx(0.005, abs=0.001)
+    assert _both([prior, prior], T, tol=0.0, interior=False)[0] == pytest.approx(0.005, abs=0.001)  # the default
+
+
+def test_the_static_parts_read_the_interior_probes_whether_or_not_the_pairs_do():
+    """A block straddling the bin's 1 cm wall (its surface at most 5 mm inside it: only its interior
+    probes read the overlap) is caught alike with the pairs' interior probes on or off."""
+    static, T_wc = _bin_world()
+    solids = static_solids(static, T_wc)
+    block = ShapePrior(trimesh.creation.box(extents=(0.05, 0.05, 0.05)))
+    T = _in_camera(T_wc, np.array([[0.64 - 0.13 + 0.005, 0.12, 0.79]]))
+    on, off = _both([block], T, static=solids), _both([block], T, static=solids, interior=False)
+    assert on[0] > 0.0 and off[0] == on[0]
 
 
 def _bin_world() -> tuple[Scene, Pose]:

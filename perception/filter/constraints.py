@@ -12,7 +12,10 @@ is a lower bound on the translation that separates them, r_b(x) - sdf_a(x) at b'
 exact primitive distances (`StaticSolids.signed_distance`); and the tolerance on sinking into the
 table grows with the plane fit's residual (`table_tolerance`: how far below the fitted plane the
 observed table itself reaches). The interior probes are what catch a deep overlap: two look-alike
-boxes 5 mm apart have every surface point of one within 5 mm of the other's surface.
+boxes 5 mm apart have every surface point of one within 5 mm of the other's surface. Between
+objects they are opt-in (`interior`, `FilterParams.interior_probes`): with them the synthetic
+scenes lost accuracy (bench/NOTES.md), so by default that test reads the surface probes alone, as
+before them; the static parts always read them all.
 """
 
 from __future__ import annotations
@@ -33,7 +36,9 @@ class ConstraintKernel:
     tolerating `penetration` [m] into another object or a `static` primitive (None: none) and
     `table` [m] into the plane: the shape priors, static parts, plane and depth uploaded once; per
     call only the poses go over, into buffers made for `capacity` scenes that grow to the largest
-    batch seen (no per-iteration allocation beyond that)."""
+    batch seen (no per-iteration allocation beyond that). `interior`: the pairwise test reads the
+    interior probes too (`violation_reference`); off, the surface probes alone (the static parts
+    always read all the solid probes)."""
 
     def __init__(
         self,
@@ -47,6 +52,7 @@ class ConstraintKernel:
         penetration: float = 0.01,
         table: float = 0.01,
         static: StaticSolids | None = None,
+        interior: bool = False,
     ) -> None:
         import warp as wp
 
@@ -73,6 +79,7 @@ class ConstraintKernel:
             vec3([q.solid for q in priors]),
             wp.array(np.concatenate([q.solid_depth for q in priors]).astype(np.float32), dtype=float, device=dev),
             starts([q.solid for q in priors]),
+            pair_ends(priors, interior, dev),
             wp.array(np.concatenate([q.sdf.ravel() for q in priors]).astype(np.float32), dtype=float, device=dev),
             starts([q.sdf.ravel() for q in priors]),
             wp.array(np.array([q.sdf.shape for q in priors], np.int32), dtype=wp.vec3i, device=dev),
@@ -143,6 +150,16 @@ class ConstraintKernel:
         return self._out_host.numpy()[:P].max(axis=1).astype(np.float64)
 
 
+def pair_ends(priors: Sequence[ShapePrior], interior: bool, dev):
+    """Per object, the end (in the concatenated solid probes) of those the pairwise test reads:
+    all of its solid probes with `interior`, else its surface probes alone (they come first)."""
+    import warp as wp
+
+    n = [len(q.solid) if interior else len(q.probe) for q in priors]
+    start = np.cumsum([0] + [len(q.solid) for q in priors])[:-1]
+    return wp.array((start + np.array(n)).astype(np.int32), dtype=wp.int32, device=dev)
+
+
 def static_arrays(static: StaticSolids | None, dev) -> list:
     """The kernel's static inputs: the primitive count, then their camera -> primitive rotations
     and translations, kinds and sizes (one unused entry where there are none)."""
@@ -171,6 +188,7 @@ def violation_reference(
     penetration: float,
     table: float | None = None,
     static: StaticSolids | None = None,
+    interior: bool = False,
 ) -> np.ndarray:
     """Worst penetration per scene (P,) of scenes T (P, K, 4, 4) beyond its tolerance: into the
     table beyond `table` [m] (default `penetration`), into a `static` primitive or between objects
@@ -178,7 +196,10 @@ def violation_reference(
     solid probes: a lower bound on the separating translation, with the other's
     `ShapePrior.signed_distance` never below the exact one), or 1 for an object out of view or
     hidden (less than `min_visible` of it visible); objects parked out of view (`parked`) are
-    exempt. NumPy, slow: the definition `ConstraintKernel` is tested against."""
+    exempt. Between objects, the interior probes count only with `interior` (else the surface
+    probes alone: the depth of one's surface in the other, as before the interior probes;
+    `FilterParams.interior_probes`). NumPy, slow: the definition `ConstraintKernel` is tested
+    against."""
     table = penetration if table is None else table
     P, K = T.shape[:2]
     worst = np.zeros(P)
@@ -210,9 +231,10 @@ def violation_reference(
             if not np.any(near):
                 continue
             Ta, Tb = T[near, a], T[near, b]
-            pts = np.einsum("pij,mj->pmi", Tb[:, :3, :3], priors[b].solid) + Tb[:, None, :3, 3]
+            n = len(priors[b].solid) if interior else len(priors[b].probe)
+            pts = np.einsum("pij,mj->pmi", Tb[:, :3, :3], priors[b].solid[:n]) + Tb[:, None, :3, 3]
             local = np.einsum("pji,pmj->pmi", Ta[:, :3, :3], pts - Ta[:, None, :3, 3])
-            own = priors[b].solid_depth
+            own = priors[b].solid_depth[:n]
             depth = (own - priors[a].signed_distance(local, own)).max(axis=1) - penetration
             worst[near] = np.maximum(worst[near], depth)
     return worst

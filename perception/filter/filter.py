@@ -153,6 +153,7 @@ class ParticleFilter:
             penetration=p.penetration,
             table=self.table_tolerance,
             static=None if static is None else static_solids(static, frame.T_world_camera),
+            interior=p.interior_probes,
         )
         from goalscene.perception.icp import SceneICP
 
@@ -177,7 +178,15 @@ class ParticleFilter:
         """`violation` in NumPy (`constraints.violation_reference`): the slow reference."""
         p, k = self.params, self.constraint_kernel
         return violation_reference(
-            self.priors, self.plane, self.frame, T, p.min_visible, p.penetration, self.table_tolerance, k.static
+            self.priors,
+            self.plane,
+            self.frame,
+            T,
+            p.min_visible,
+            p.penetration,
+            self.table_tolerance,
+            k.static,
+            p.interior_probes,
         )
 
     def constrained(self, T: np.ndarray, lw: np.ndarray, parts: Sequence | None = None) -> np.ndarray:

@@ -60,6 +60,10 @@ class FilterParams:
     than the meshes' exact one) and the least tolerated sinking into the table (which grows to the
     plane fit's residual: `constraints.table_tolerance`);
     constraints: apply the physical constraints at all;
+    interior_probes: the test between objects reads the interior probes too (a lower bound on the
+    separating translation that catches look-alikes overlapping deeply; `constraints`); off (the
+    default, as before them) the surface probes alone: on, the 20 synthetic scenes of seed 0 had
+    72/80 objects < 1 cm (off: 80/80) on an H200 at 100 x 60, the others 12-73 mm off (bench/NOTES.md);
     refine_top: how many of the best distinct hypotheses ICP refines (0: none);
     search_fraction: the share of the iterations spent on the per-object search;
     oversample: proposals drawn per particle when an object's search starts;
@@ -103,6 +107,7 @@ class FilterParams:
     min_visible: float = 0.1
     penetration: float = 0.01
     constraints: bool = True
+    interior_probes: bool = False
     refine_top: int = 4
     search_fraction: float = 0.5
     oversample: int = 4

@@ -227,6 +227,7 @@ def scene_violation(
     solid: wp.array(dtype=wp.vec3),
     solid_depth: wp.array(dtype=float),
     solid_start: wp.array(dtype=wp.int32),
+    pair_end: wp.array(dtype=wp.int32),
     sdf: wp.array(dtype=float),
     sdf_start: wp.array(dtype=wp.int32),
     sdf_shape: wp.array(dtype=wp.vec3i),
@@ -255,8 +256,9 @@ def scene_violation(
     the observed `depth` (H, W) [m] (more than 1.5 cm in front); else the deepest sinking of its
     hull points into the plane (n . x + d = 0) beyond `table_tolerance` [m], of its solid probes
     into the `n_static` static primitives (`static_depth`) beyond `penetration` [m], or of another
-    active object's solid probes into a's signed-distance grid (`deepest_solid`, flat, C order)
-    beyond `penetration` [m].
+    active object b's solid probes solid[solid_start[b]:pair_end[b]] (its surface probes alone, or
+    with its interior ones) into a's signed-distance grid (`deepest_solid`, flat, C order) beyond
+    `penetration` [m].
     R, t (P, K): T_camera_object rotations and translations. One thread per entry: no atomics."""
     p, a = wp.tid()
     if active[p, a] == 0:
@@ -296,7 +298,7 @@ def scene_violation(
                     solid,
                     solid_depth,
                     solid_start[b],
-                    solid_start[b + 1],
+                    pair_end[b],
                     sdf,
                     sdf_start[a],
                     sdf_shape[a],
