@@ -51,9 +51,10 @@ Grounder = Callable[[Scene, GoalScene, str | None, Path | None], Grounded]
 TaskPlanner = Callable[[Grounded, LoopSettings, Path | None], Plan]
 
 
-class GraspsFailed(ExecutionError):
-    """Every grasp tried for a pick held nothing: the loop perceives afresh and replans (an
-    ExecutionError, exit 14, once the replanning limit is reached)."""
+class GraspsFailed(Exception):
+    """Every grasp tried for a pick held nothing: `Loop.run` catches it, perceives afresh and
+    replans (the replanning limit's ExecutionError, exit 14, ends it). Control flow inside the
+    loop, not an error kind of its own: it never leaves `run`."""
 
 
 def view_centre(world: Scene, names: tuple[str, ...]) -> np.ndarray:
