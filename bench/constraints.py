@@ -4,8 +4,9 @@
 scenes of 5 objects (the three YCB-Video models of data/ycbv, a box, a cylinder), each turned at
 random and placed at random within 8 cm of a point 0.7 m in front of the camera (most pairs within
 each other's bounding spheres, so the pairwise test runs), over a flat observed surface at 0.9 m;
-prints the median seconds of one call over `--repeats` (after one warm-up), without static parts and
-with a table and an open bin (6 primitives) under them. `--compare REV` also times the host and
+prints the median seconds of one call over `--repeats` (after one warm-up), without static parts,
+with the interior probes between objects (opt-in: `FilterParams.interior_probes`) and with a table
+and an open bin (6 primitives) under them. `--compare REV` also times the host and
 kernel modules of git revision REV on the same scenes (no static parts there if REV has none), and
 `--interior N ...` priors with N interior probes; every variant is timed in turn, round by round.
 """
@@ -125,6 +126,7 @@ def main(argv: list[str] | None = None) -> None:
     common = dict(device=args.device, capacity=args.scenes, penetration=0.01, table=0.01)
     rows = [
         ("working tree, no static parts", ConstraintKernel(priors, plane, frame, 0.5, **common)),
+        ("working tree, pairs' interior probes", ConstraintKernel(priors, plane, frame, 0.5, **common, interior=True)),
         (
             f"working tree, {len(solids)} static primitives",
             ConstraintKernel(priors, plane, frame, 0.5, **common, static=solids),
@@ -132,7 +134,8 @@ def main(argv: list[str] | None = None) -> None:
     ]
     for n in args.interior:
         other = [ShapePrior(m, device=args.device, n_interior=n) for m in meshes]
-        rows.append((f"{n} interior probes, no static parts", ConstraintKernel(other, plane, frame, 0.5, **common)))
+        kernel = ConstraintKernel(other, plane, frame, 0.5, **common, interior=True)
+        rows.append((f"{n} interior probes, no static parts", kernel))
     with contextlib.ExitStack() as stack:
         if args.compare:
             Old = stack.enter_context(_revision(args.compare))
