@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from goalscene.domain.rotations import exp_so3, random_rotations
+from bench.icp import perturb as _near  # B copies, each object 1 cm and 5 degrees off
+from bench.icp import rough as _rough  # B copies, one object per scene turned at random
+from goalscene.domain.rotations import exp_so3
 from goalscene.perception import icp_kdtree
 from goalscene.perception.icp import SceneICP, icp_reference
 
@@ -41,30 +43,6 @@ def scene():
         obs.append(x[np.einsum("ij,ij->i", x, xn) < 0])
     obs = np.concatenate(obs)
     return pts, nrm, radii, obs + 0.001 * rng.normal(size=obs.shape), T
-
-
-def _near(T, rng, B):
-    """B copies of T, each object 1 cm and 5 degrees off in random directions."""
-    out = np.repeat(T[None], B, axis=0)
-    for b in range(B):
-        for k in range(len(T)):
-            a, d = rng.normal(size=3), rng.normal(size=3)
-            out[b, k, :3, :3] = exp_so3(a / np.linalg.norm(a) * np.radians(5.0)) @ T[k, :3, :3]
-            out[b, k, :3, 3] += d / np.linalg.norm(d) * 0.01
-    return out
-
-
-def _rough(T, rng, B):
-    """B copies of T with one object per scene (a (B, K) mask) turned at random and 1 cm off: the
-    multi-start's fits against placed objects."""
-    K = len(T)
-    k = rng.integers(K, size=B)
-    out = np.repeat(T[None], B, axis=0)
-    out[np.arange(B), k, :3, :3] = random_rotations(B, rng)
-    out[np.arange(B), k, :3, 3] += rng.normal(size=(B, 3)) * 0.01
-    mask = np.zeros((B, K), dtype=bool)
-    mask[np.arange(B), k] = True
-    return out, mask
 
 
 def _reference(scene, T0, iterations, mask=None):
