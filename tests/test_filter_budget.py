@@ -113,6 +113,27 @@ def test_a_budget_spent_before_every_object_is_placed_is_an_error(scene):
     assert PerceptionBudgetError.exit_code == 16
 
 
+def test_a_budget_the_set_up_spent_is_an_error_before_any_search_work(scene):
+    """A deadline already passed when the run starts (the estimator's set-up spent it) can give no
+    whole scene of 2 objects: the error comes at once, not after a first object's multi-start."""
+    f, names, meshes = scene
+    gt = np.stack([f.ground_truth[n].matrix for n in names])
+    clock = FakeClock()
+    pf = ParticleFilter(
+        meshes,
+        names,
+        f,
+        np.random.default_rng(0),
+        FilterParams(particles=40, iterations=40),
+        scorer=_timed_scorer(gt, clock),
+    )
+    deadline = Deadline(1.0, clock)
+    clock.tick(2.0)  # the set-up's seconds
+    with pytest.raises(PerceptionBudgetError, match="after placing 0 of 2 objects"):
+        pf.run(deadline=deadline)
+    assert clock.now == 2.0  # no scoring call
+
+
 def test_a_budget_spent_in_the_last_objects_search_still_gives_a_whole_scene(scene):
     # object 1: multi-start, 10 iterations, injection (12 s); object 2's multi-start at 13 s
     res, clock, _, _, _ = _run(scene, 14.5)
@@ -219,7 +240,7 @@ def test_a_budget_too_small_for_any_scene_is_one_line_exit_16(frame_dir, tmp_pat
     argv = ["perceive", str(folder), "--objects", *f.ground_truth, "--out", str(out), "--budget", "0.001", "--quiet"]
     assert main(argv) == 16
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "budget of 0.001 s" in err and "0 of 2" not in err
+    assert len(err.splitlines()) == 1 and "budget of 0.001 s" in err and "after placing 0 of 2" in err
     assert not out.exists()
 
 

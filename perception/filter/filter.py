@@ -374,7 +374,8 @@ class ParticleFilter:
         object placed first fits inside a large one's points), each kept partial scene proposing
         the next object by the multi-start; the `beam` best distinct ones kept, each annealed with
         its own population. Once `meter`'s deadline has passed, the object's iterations stop and
-        its refinement is skipped; a PerceptionBudgetError if objects are left to place. Returns
+        its refinement is skipped; a PerceptionBudgetError if objects are left to place (at once,
+        with no multi-start, where the set-up spent the budget). Returns
         the particles, their scores and the best scene."""
         p = self.params
         P, K = p.particles, len(self.names)
@@ -385,7 +386,7 @@ class ParticleFilter:
         sizes = [sl.stop - sl.start for sl in groups(P, beam)]
         for step, k in enumerate(order):
             placed = order[:step]
-            if step and meter.out_of_time("search"):
+            if meter.out_of_time("search"):  # objects are left to place (even before the first: K > 1 here)
                 raise self.budget_error(meter, step)
             out = self.multistarts([Job(k, b.poses, p.oversample * P // len(bests), placed) for b in bests])
             meter.done("multistart", max(float(np.max(c.scores)) for c in out), "search", pieces=len(bests))
