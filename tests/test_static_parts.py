@@ -308,3 +308,38 @@ def test_the_belief_tracker_hands_its_static_parts_to_the_estimator(bin_scene) -
     geometry = Geometry(ShapeKind.BOX, (0.05, 0.05, 0.05))
     BeliefTracker(est, static, {"block": geometry}).estimate(frame, ["block"], np.random.default_rng(0))
     assert est.seen == [static]
+
+
+def test_no_foreground_beside_the_static_parts_is_one_observation_error(bin_scene) -> None:
+    """With the only object declared a static part too, every point above the plane is a static
+    part's: an ObservationError that says so (not 'no points above the plane')."""
+    from goalscene.perception.filter.foreground import find_foreground
+
+    frame, static, T_cb = bin_scene
+    block = SceneObject(
+        "block", ObjectRole.MOVABLE, Geometry(ShapeKind.BOX, (0.05, 0.05, 0.05)), frame.T_world_camera @ T_cb
+    )
+    plane = fit_support_plane(frame.depth, frame.intrinsics, np.random.default_rng(0))
+    everything = make_static_scene(Scene((*static.objects, block)), frame.T_world_camera)
+    assert (
+        len(
+            find_foreground(
+                frame, plane, 0.05, 0.01, 0.01, 0.01, static=make_static_scene(static, frame.T_world_camera)
+            ).points
+        )
+        >= 10
+    )
+    with pytest.raises(ObservationError, match="but the known static parts'"):
+        find_foreground(frame, plane, 0.05, 0.01, 0.01, 0.01, static=everything)
+
+
+def test_a_support_plane_out_of_view_is_one_observation_error(bin_scene) -> None:
+    """A plane no pixel lies on (here the fitted one moved 1 m away) is an ObservationError, not an
+    IndexError from the empty set of its inliers."""
+    from goalscene.perception.filter.foreground import find_foreground
+
+    frame, _, _ = bin_scene
+    fit = fit_support_plane(frame.depth, frame.intrinsics, np.random.default_rng(0))
+    away = SupportPlane(fit.normal, fit.offset + 1.0, fit.inlier_fraction, fit.T_camera_support)
+    with pytest.raises(ObservationError, match="support plane"):
+        find_foreground(frame, away, 0.05, 0.01, 0.01, 0.01)

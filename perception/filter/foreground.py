@@ -48,23 +48,27 @@ def find_foreground(
     STATIC_MARGIN from the `static` parts (their distance by a Warp kernel on `device`: a bin's
     walls and floor are not an object's); their cells clustered
     (connected within `cluster_radius` [m]), the clusters of fewer than 10 cells or lower than
-    `min_object_height` [m] dropped (a warped or raised patch of table). ObservationError if fewer
-    than 10 points are above the plane."""
+    `min_object_height` [m] dropped (a warped or raised patch of table). ObservationError if no
+    point lies on the plane, or fewer than 10 are above it (beside the static parts)."""
     pts = depth_points(frame.depth, frame.intrinsics, stride=2)
     h = plane.height(pts)
     # on the table: above the plane, and over the region its inliers cover (support frame x, y)
     T_sc = plane.T_camera_support.inverse()
     xy = T_sc.apply(pts)[:, :2]
     inl = np.abs(h) < 0.006
+    if not np.any(inl):
+        raise ObservationError("no point of the depth image lies on the support plane: nothing rests on it in view")
     lo, hi = np.percentile(xy[inl], 1, axis=0) - 0.02, np.percentile(xy[inl], 99, axis=0) + 0.02
     over = np.all((xy >= lo) & (xy <= hi), axis=1)
     fg = pts[(h > foreground_height) & (h < 4 * max_radius + 0.1) & over]
+    beside = ""
     if static is not None and static.has_parts:
         from goalscene.perception.renderer import static_distance
 
         fg = fg[static_distance(static, fg, 2 * STATIC_MARGIN, device) > STATIC_MARGIN]
+        beside = " but the known static parts'"
     if len(fg) < 10:
-        raise ObservationError("no points above the support plane: nothing to estimate the objects from")
+        raise ObservationError(f"no points above the support plane{beside}: nothing to estimate the objects from")
     vox = np.unique(np.floor(fg / VOXEL).astype(np.int64), axis=0, return_inverse=True)
     cells = (vox[0] + 0.5) * VOXEL
     labels = components(cells, cluster_radius)
