@@ -77,3 +77,17 @@ def test_a_move_step_fits_its_move_fits_best(fits):
     out = moves.best_of_steps(pf, [moves.Step(cand, 0, True), moves.Step(cand, 1, False)])
     assert pf.fitted == [fits]  # one ICP call for the fitted step's `fits` best
     assert out[0][0, 0, 3] == out[1][0, 0, 3] == pytest.approx(-0.0)
+
+
+def test_the_command_lines_help_quotes_the_device_defaults():
+    """The options' help names the defaults without importing the filter (kept in step here)."""
+    import argparse
+
+    from goalscene.perception.cmd_options import add_estimator_options
+
+    parser = argparse.ArgumentParser()
+    add_estimator_options(parser)
+    helps = {a.dest: a.help for a in parser._actions}
+    for key in ("particles", "iterations"):
+        cpu, cuda = DEVICE_DEFAULTS["cpu"][key], DEVICE_DEFAULTS["cuda"][key]
+        assert f"{cpu} on the CPU, {cuda} on CUDA" in helps[key]
