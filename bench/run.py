@@ -36,6 +36,20 @@ COLUMNS = (
     "tracked_mm",
     "reason",
 )
+CSV_FIELDS = (*COLUMNS, "estimator", "device", "machine", "code", "stamp")
+
+
+def csv_header_problem(path: Path) -> str:
+    """Why rows cannot be appended to the CSV file `path` ('' if they can): an existing file
+    whose header is not `CSV_FIELDS` (an older bench.run's) would get rows under the wrong
+    columns."""
+    if not path.exists():
+        return ""
+    with path.open(newline="") as f:
+        header = next(csv.reader(f), None)
+    if header is None or tuple(header) == CSV_FIELDS:
+        return ""
+    return f"{path} has other columns ({', '.join(header)}); append to a new file"
 
 
 def default_scenes() -> list[str]:
@@ -114,6 +128,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--csv", default=None, help="append the rows to this CSV file")
     p.add_argument("--runs", default=None, help="keep each run's folder under this directory")
     args = p.parse_args(argv)
+    if args.csv and (problem := csv_header_problem(Path(args.csv))):
+        p.error(problem)  # before the runs, not after them
 
     from goalscene.execution.commands import RUN_ITERATIONS, RUN_PARTICLES
     from goalscene.execution.run import run_scene
@@ -150,9 +166,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     if args.csv:
         path = Path(args.csv)
-        new = not path.exists()
+        new = not path.exists() or path.stat().st_size == 0
         with path.open("a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=[*COLUMNS, "estimator", "device", "machine", "code", "stamp"])
+            w = csv.DictWriter(f, fieldnames=CSV_FIELDS)
             if new:
                 w.writeheader()
             for r in rows:
