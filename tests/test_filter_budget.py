@@ -244,7 +244,7 @@ def test_a_budget_too_small_for_any_scene_is_one_line_exit_16(frame_dir, tmp_pat
     assert not out.exists()
 
 
-def test_the_estimator_counts_its_set_up_in_the_budget(scene):
+def test_the_estimator_counts_its_set_up_in_the_budget(scene, monkeypatch):
     f, names, _ = scene
     clock = FakeClock()
     gt = np.stack([f.ground_truth[n].matrix for n in names])
@@ -254,6 +254,15 @@ def test_the_estimator_counts_its_set_up_in_the_budget(scene):
     e = est.estimate(f, names, np.random.default_rng(0))
     assert est.last_result is not None and est.last_result.cut in ("joint", "moves")
     assert [o.name for o in e.objects] == names and len(e.trace) < 40
+    from goalscene.perception import frames
+
+    def slow_load(frame, object_names):  # the set-up (its meshes) takes the whole 30 s on the fake clock
+        clock.tick(30.0)
+        return load_meshes(frame, object_names)
+
+    monkeypatch.setattr(frames, "load_meshes", slow_load)
+    with pytest.raises(PerceptionBudgetError, match="after placing 0 of 2 objects"):
+        est.estimate(f, names, np.random.default_rng(0))
 
 
 def test_perceive_says_the_budget_cut_it_in_the_json_and_on_stdout(frame_dir, tmp_path, capsys, monkeypatch):
