@@ -190,8 +190,6 @@ class SceneICP:
         self.observed = obs[:: subsample_stride(len(obs), max_points)]  # (N, 3) [m]
         self._P = np.concatenate(self.points)  # (S, 3)
         self._Nrm = np.concatenate(self.normals)
-        ends = np.cumsum([len(p) for p in self.points])
-        self._slices = [slice(int(e - len(p)), int(e)) for e, p in zip(ends, self.points)]
         self._owner = np.concatenate([np.full(len(p), k, dtype=np.int32) for k, p in enumerate(self.points)])
         self.device_name = str(device)
         is_cuda = self.device_name.startswith("cuda")
