@@ -13,7 +13,7 @@ from scipy.spatial import cKDTree
 from goalscene.domain.errors import ObservationError
 from goalscene.perception.filter.shapes import ShapePrior
 from goalscene.perception.frames import Frame
-from goalscene.perception.static_scene import StaticScene
+from goalscene.perception.static_scene import INLIER, StaticScene
 from goalscene.perception.support import SupportPlane, depth_points
 
 VOXEL = 0.005  # [m] the foreground cells' size
@@ -55,7 +55,7 @@ def find_foreground(
     # on the table: above the plane, and over the region its inliers cover (support frame x, y)
     T_sc = plane.T_camera_support.inverse()
     xy = T_sc.apply(pts)[:, :2]
-    inl = np.abs(h) < 0.006
+    inl = np.abs(h) < INLIER
     if not np.any(inl):
         raise ObservationError("no point of the depth image lies on the support plane: nothing rests on it in view")
     lo, hi = np.percentile(xy[inl], 1, axis=0) - 0.02, np.percentile(xy[inl], 99, axis=0) + 0.02
