@@ -270,11 +270,13 @@ class Refiner:
         return why
 
     def _ik_exists(self, kin, T_base_gripper: Pose) -> bool:
-        """Whether `T_base_gripper` has an IK solution (collisions ignored; a cheap reach test)."""
+        """Whether `T_base_gripper` has an IK solution (collisions ignored): the workspace bound,
+        then as many restarts as the pre-grasp's IK gets (one restart missed reachable placements:
+        every grasp of a bottle for a slot well within reach was rejected)."""
         if not within_reach(kin.fetch, T_base_gripper.matrix[None])[0]:
             return False
         try:
-            kin.solve_ik(T_base_gripper, self.rng, q_seed=READY[0], restarts=1)
+            kin.solve_ik(T_base_gripper, self.rng, q_seed=READY[0], restarts=self.feasibility.ik_restarts)
             return True
         except MotionError:
             return False

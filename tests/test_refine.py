@@ -84,3 +84,44 @@ def test_ranks_that_failed_before_are_not_tried_again(far_slot):
     again = refiner.refine(PICK, far_slot.initial, READY[0], skip=frozenset({first.grasp_rank}))
     assert again.grasp_rank != first.grasp_rank
     assert f"rank {first.grasp_rank}: failed before" in again.rejected
+
+
+def test_the_placement_check_finds_the_ik_a_thorough_search_finds():
+    """The check's IK (collisions ignored) at the release and pre-place poses is a cheap test,
+    but not one that rejects a grasp a thorough search can put there: spray2 of the seed scene
+    to a slot well within reach (its one-restart IK rejected every grasp there, no pick refined)."""
+    import dataclasses
+
+    from goalscene.domain.errors import MotionError
+    from goalscene.execution.placement import LIFT, place_pose, release_poses
+    from goalscene.execution.refine import Held, _raised
+    from goalscene.problems import resolve_problem
+
+    seed = load_goal_scene(resolve_problem("seed"))
+    scene = dataclasses.replace(seed, poses={**seed.poses, "q-right": Pose.from_xyz_rpy((0.80, -0.35, 0.75))})
+    belief = scene.initial
+    refiner = Refiner(scene, gps_grasps(), np.random.default_rng(0))
+    ranking = gps_grasps()("spray2", belief, False)
+    place = Action("place", ("fetch", "spray2", "table", "q-right"))
+    check = refiner.placement_check(ranking, belief, place)
+    assert check is not None
+    obj = belief.get("spray2")
+    (rest,) = release_poses(
+        place_pose(scene, place, belief, Held("spray2", obj.geometry, Pose.identity())), obj.geometry
+    )
+    kin = refiner.planner(Scene(())).kinematics
+
+    def thorough(T: Pose) -> bool:
+        try:
+            kin.solve_ik(T, np.random.default_rng(1), q_seed=READY[0], restarts=30)
+            return True
+        except MotionError:
+            return False
+
+    wrong = []
+    for k in range(12):
+        if "no IK solution where" in check(k):
+            T = refiner.T_base_world @ rest @ Pose(ranking.T_object_gripper[k])
+            if thorough(T) and thorough(_raised(T, LIFT, refiner.T_world_base)):
+                wrong.append(k)
+    assert not wrong, wrong
