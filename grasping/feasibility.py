@@ -191,12 +191,14 @@ def first_feasible(
     rest = checker.q_rest.copy()
     fingers = tuple(f for f in FINGER_LINKS if not checker.is_allowed(f, target))  # allowed here, then undone
     rejected: list[Rejection] = []
+    skipped = 0
     reach_ok = within_reach(checker.fetch, ranking.T_base_gripper) & within_reach(
         checker.fetch, pregrasp(ranking.T_base_gripper, params.standoff)
     )
     try:
         for k in range(min(len(ranking), params.max_candidates)):
             if k in skip:
+                skipped += 1
                 continue
             if not reach_ok[k]:
                 rejected.append(Rejection(k, "reach", "the wrist cannot get there (workspace bound)"))
@@ -232,7 +234,7 @@ def first_feasible(
             )
     finally:
         checker.set_rest(rest)
-    raise GraspError(_failure_message(target, rejected, len(ranking)))
+    raise GraspError(_failure_message(target, rejected, len(ranking), skipped))
 
 
 def _gripper_blocked(checker: CollisionChecker, ranking: GraspRanking, k: int, opening: float, standoff: float) -> str:
@@ -313,11 +315,16 @@ def _approach(ranking, k, checker: CollisionChecker, q_pre, T_pre, T_grasp, para
     return path_arr
 
 
-def _failure_message(target: str, rejected: list[Rejection], n: int) -> str:
+def _failure_message(target: str, rejected: list[Rejection], n: int, skipped: int = 0) -> str:
+    """GraspError's line: how many of the `n` candidates were tried (and `skipped` by the caller),
+    and the most common reason."""
+    left_out = f", {skipped} skipped" if skipped else ""
+    if not rejected and skipped:  # every candidate left was one the caller had tried before
+        return f"no feasible grasp for object {target!r}: none of its {n} candidates tried{left_out}"
     if not rejected:
         return f"object {target!r} has no grasp candidate"
     (common, count), *_ = Counter(r.summary for r in rejected).most_common(1)
     return (
-        f"no feasible grasp for object {target!r}: {len(rejected)} of its {n} candidates tried, "
+        f"no feasible grasp for object {target!r}: {len(rejected)} of its {n} candidates tried{left_out}, "
         f"most often {common} ({count})"
     )

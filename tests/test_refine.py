@@ -125,3 +125,15 @@ def test_the_placement_check_finds_the_ik_a_thorough_search_finds():
             if thorough(T) and thorough(_raised(T, LIFT, refiner.T_world_base)):
                 wrong.append(k)
     assert not wrong, wrong
+
+
+def test_a_ranking_whose_every_candidate_is_skipped_says_so():
+    """Not "has no grasp candidate" (it has): the caller skipped them all (they failed before; the
+    first 60 are looked at, FeasibilityParams.max_candidates)."""
+    scene = box_on_table()
+    ranking = rank_grasps(scene, "box")
+    checker = world_checker(scene)
+    with pytest.raises(GraspError, match=rf"'box': none of its {len(ranking)} candidates tried, 60 skipped"):
+        first_feasible(ranking, checker, np.random.default_rng(0), skip=set(range(len(ranking))))
+    with pytest.raises(GraspError, match=r"'box': \d+ of its \d+ candidates tried, 2 skipped, most often not here"):
+        first_feasible(ranking, checker, np.random.default_rng(0), skip={0, 1}, check=lambda k: "not here")
