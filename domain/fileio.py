@@ -12,14 +12,15 @@ from goalscene.domain.errors import InputFileError
 
 def make_folder(folder: str | os.PathLike, what: str = "cannot create a folder") -> Path:
     """`folder` and its parents created (an existing folder is fine); a regular file or another
-    obstacle in the way is an InputFileError (exit 3) naming what is in the way, not a traceback."""
+    obstacle in the way is an InputFileError (exit 3) naming what is in the way, as is any other
+    reason the system gives (no permission, a read-only file system), not a traceback."""
     folder = Path(folder)
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except (FileExistsError, NotADirectoryError):
         blocker = next((p for p in (folder, *folder.parents) if p.exists() and not p.is_dir()), folder)
         raise InputFileError(f"{what}: {blocker} is a file, not a folder") from None
-    except PermissionError as exc:
+    except OSError as exc:  # no permission, a read-only or virtual file system (/proc), no space
         raise InputFileError(f"{what}: {folder}: {exc.strerror}") from None
     return folder
 
