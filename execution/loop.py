@@ -54,7 +54,11 @@ TaskPlanner = Callable[[Grounded, LoopSettings, Path | None], Plan]
 class GraspsFailed(Exception):
     """Every grasp tried for a pick held nothing: `Loop.run` catches it, perceives afresh and
     replans (the replanning limit's ExecutionError, exit 14, ends it). Control flow inside the
-    loop, not an error kind of its own: it never leaves `run`."""
+    loop, not an error kind of its own: it never leaves `run`. `grasps`: how many were tried."""
+
+    def __init__(self, message: str, grasps: int) -> None:
+        super().__init__(message)
+        self.grasps = grasps
 
 
 def view_centre(world: Scene, names: tuple[str, ...]) -> np.ndarray:
@@ -292,7 +296,8 @@ class Loop:
             failed.add(ref.grasp_rank)
             if len(failed) > self.settings.max_grasp_retries:
                 raise GraspsFailed(
-                    f"{action}: {len(failed)} grasps of {action.args[1]} closed on nothing or left it behind"
+                    f"{action}: {len(failed)} grasps of {action.args[1]} closed on nothing or left it behind",
+                    len(failed),
                 )
 
     # --- the run --------------------------------------------------------------------------------------
@@ -322,7 +327,7 @@ class Loop:
             tuple(state.steps),
             tuple(state.plans),
             state.replans,
-            sum(s.grasp_retries for s in state.steps),
+            sum(s.grasp_retries for s in state.steps) + state.abandoned_grasps,
             self.perception_time,
             time.perf_counter() - t0,
             state.goal_perceived,
@@ -356,6 +361,7 @@ class Loop:
             try:
                 ref, retries = self.act(step, action, g, queue[0] if queue else None, last)
             except GraspsFailed as exc:  # the belief is likely wrong there: perceive afresh, replan
+                state.abandoned_grasps += exc.grasps
                 self.to_observe_pose(g.belief)
                 g = self.observe(step, g.belief, fresh=True)
                 queue = self._replan(state, g, step, f"{exc}; perceived afresh")
@@ -427,3 +433,4 @@ class _RunState:
     replans: int = 0
     goal_perceived: bool = False
     first_perception: float | None = None  # [s] the first view's estimate(s)
+    abandoned_grasps: int = 0  # grasps that held nothing in picks given up on (no step records them)

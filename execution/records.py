@@ -72,7 +72,7 @@ class RunResult:
     steps: tuple[StepRecord, ...]
     plans: tuple[Plan, ...]
     replans: int
-    grasp_retries: int
+    grasp_retries: int  # grasps that held nothing: retried with another, or given up on for a fresh look
     perception_time: float  # [s] all estimates
     total_time: float  # [s] wall time of the run
     goal_perceived: bool

@@ -158,4 +158,5 @@ def test_grasps_that_hold_nothing_make_the_loop_perceive_afresh_and_replan(tmp_p
     )
     assert result.status is RunStatus.FAILED and result.exit_code == ExecutionError.exit_code
     assert result.replans == 2 and "replanning limit (1)" in result.reason and "perceived afresh" in result.reason
+    assert result.grasp_retries == 2 * (settings.max_grasp_retries + 1)  # both picks given up on count theirs
     assert any("closed on nothing" in line and "perceived afresh" in line for line in lines), lines
