@@ -61,12 +61,12 @@ def cmd_run(args) -> int:
     from goalscene.perception.frames import make_folder
 
     check_device(args.device)
-    out = Path(args.out) if args.out else Path("runs") / f"{Path(args.problem).stem}-seed{args.seed}"
-    make_folder(out, "cannot create the run folder")
     if args.estimator == "particle-filter":
         args.particles = args.particles or RUN_PARTICLES
         args.iterations = args.iterations or RUN_ITERATIONS
-    estimator = estimator_from_args(args)
+    estimator = estimator_from_args(args)  # an unknown estimator is an error before anything is written
+    out = Path(args.out) if args.out else Path("runs") / f"{Path(args.problem).stem}-seed{args.seed}"
+    make_folder(out, "cannot create the run folder")
     result = run_scene(
         args.problem,
         seed=args.seed,

@@ -108,3 +108,24 @@ def reference_render(
         depth[p, seen] = best[seen]
         normals[p, seen] = nrm[seen]
     return depth.reshape(P, k.height, k.width), normals.reshape(P, k.height, k.width, 3)
+
+
+# --- goal scenes for the loop tests (problems.loop_scenes specs written to a folder) -------------------
+
+
+def write_spec(spec, directory: Path) -> str:
+    """The goal scene `spec` (a `problems.loop_scenes.Spec`) as PDDL + sidecar in `directory`; the
+    problem file's path."""
+    from goalscene.problems.loop_scenes import problem_text, sidecar_text
+
+    (directory / f"{spec.name}.pddl").write_text(problem_text(spec))
+    (directory / f"{spec.name}.scene.toml").write_text(sidecar_text(spec))
+    return str(directory / f"{spec.name}.pddl")
+
+
+def run_spec(spec, directory: Path, **kwargs):
+    """`spec` run through the loop on the simulated Fetch (seed 1, ground-truth first view, run
+    folder `directory`/run); the RunResult."""
+    from goalscene.execution.run import run_scene
+
+    return run_scene(write_spec(spec, directory), seed=1, estimator="ground-truth", out=directory / "run", **kwargs)

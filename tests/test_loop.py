@@ -7,22 +7,13 @@ import json
 from pathlib import Path
 
 import numpy as np
+from helpers import run_spec as run
 
 from goalscene.domain.errors import PerceptionError
 from goalscene.execution.loop import RunStatus
 from goalscene.execution.run import run_scene
 from goalscene.perception.plugin import GroundTruthEstimator
-from goalscene.problems.loop_scenes import BIN_AT, ROW, Spec, problem_text, sidecar_text
-
-
-def write_spec(spec: Spec, directory) -> str:
-    (directory / f"{spec.name}.pddl").write_text(problem_text(spec))
-    (directory / f"{spec.name}.scene.toml").write_text(sidecar_text(spec))
-    return str(directory / f"{spec.name}.pddl")
-
-
-def run(spec: Spec, tmp_path, **kwargs):
-    return run_scene(write_spec(spec, tmp_path), seed=1, estimator="ground-truth", out=tmp_path / "run", **kwargs)
+from goalscene.problems.loop_scenes import BIN_AT, ROW, Spec
 
 
 def test_pick_then_place_a_box_and_the_trajectories_are_ros_shaped(tmp_path):

@@ -5,15 +5,16 @@ an impossible estimate (made again; a perception error if it stays impossible)."
 from __future__ import annotations
 
 import numpy as np
+from helpers import run_spec as run
+from helpers import write_spec
 
 from goalscene.cli import main
-from goalscene.domain.errors import ExecutionError, MotionError, PerceptionError
+from goalscene.domain.errors import ExecutionError, MotionError, PerceptionError, UnknownChoiceError
 from goalscene.domain.types import ObjectEstimate, Pose, SceneEstimate
 from goalscene.execution.loop import RunStatus
 from goalscene.execution.run import run_scene
 from goalscene.perception.plugin import GroundTruthEstimator
 from goalscene.problems.loop_scenes import ROW, TOP, Spec
-from tests.test_loop import run, write_spec
 
 
 def test_an_object_moved_between_two_actions_makes_the_loop_replan(tmp_path):
@@ -160,3 +161,10 @@ def test_grasps_that_hold_nothing_make_the_loop_perceive_afresh_and_replan(tmp_p
     assert result.replans == 2 and "replanning limit (1)" in result.reason and "perceived afresh" in result.reason
     assert result.grasp_retries == 2 * (settings.max_grasp_retries + 1)  # both picks given up on count theirs
     assert any("closed on nothing" in line and "perceived afresh" in line for line in lines), lines
+
+
+def test_an_unknown_estimator_is_its_error_and_leaves_no_run_folder(tmp_path, capsys):
+    code = main(["run", "seed", "--estimator", "no-such-estimator", "--out", str(tmp_path / "run")])
+    assert code == UnknownChoiceError.exit_code == 11
+    assert "no-such-estimator" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()

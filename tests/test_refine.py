@@ -3,6 +3,7 @@ placement), and a pick whose grasp must suit the place that follows."""
 
 import numpy as np
 import pytest
+from helpers import write_spec
 
 from goalscene.domain.errors import GraspError
 from goalscene.domain.scenefile import load_goal_scene
@@ -11,13 +12,7 @@ from goalscene.execution.fetch import READY
 from goalscene.execution.refine import Refiner
 from goalscene.execution.run import gps_grasps
 from goalscene.grasping import first_feasible, rank_grasps, world_checker
-from goalscene.problems.loop_scenes import ROW, TOP, Spec, problem_text, sidecar_text
-
-
-def write_spec(spec: Spec, directory) -> str:
-    (directory / f"{spec.name}.pddl").write_text(problem_text(spec))
-    (directory / f"{spec.name}.scene.toml").write_text(sidecar_text(spec))
-    return str(directory / f"{spec.name}.pddl")
+from goalscene.problems.loop_scenes import ROW, TOP, Spec
 
 
 def box_on_table() -> Scene:
