@@ -154,7 +154,8 @@ class Loop:
         self.perception_time += seconds
         g, doubt = self._ground(step, perceived, names)
         if doubt and names:
-            self.progress(f"      re-estimating afresh with a larger budget ({doubt})")
+            how = "again, with the larger budget" if fresh else "afresh with a larger budget"
+            self.progress(f"      re-estimating {how} ({doubt})")
             t1 = time.perf_counter()
             perceived = self._retry_tracker().estimate(frame, names, self.rng, None, expected)
             seconds += time.perf_counter() - t1
