@@ -58,16 +58,20 @@ def _rot_axis(axis: np.ndarray, a: float) -> np.ndarray:
     return np.eye(3) + np.sin(a) * k + (1 - np.cos(a)) * (k @ k)
 
 
+def ycb_picks(rng: np.random.Generator, ycb_meshes: dict | None, count: int) -> dict:
+    """Up to `count` - 1 of the given YCB meshes (name -> mesh), in a random order, each at most once:
+    the start of a scene's object pool, the rest of which is drawn as primitives (at least one)."""
+    ycb = list((ycb_meshes or {}).items())
+    rng.shuffle(ycb)
+    return dict(ycb[: max(0, min(len(ycb), count - 1))])
+
+
 def object_pool(rng: np.random.Generator, ycb_meshes: dict | None, count: int) -> dict:
     """`count` named meshes [m]: the given YCB meshes (in random order, at most once each), then
     random boxes and cylinders of 4-12 cm."""
     import trimesh
 
-    out = {}
-    ycb = list((ycb_meshes or {}).items())
-    rng.shuffle(ycb)
-    for name, mesh in ycb[: max(0, min(len(ycb), count - 1))]:
-        out[name] = mesh
+    out = ycb_picks(rng, ycb_meshes, count)
     i = 0
     while len(out) < count:
         if rng.random() < 0.6:

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from goalscene.perception.synthetic import _Placer
+from goalscene.perception.synthetic import _Placer, ycb_picks
 
 if TYPE_CHECKING:
     from goalscene.perception.synthetic_v2 import Recipe
@@ -21,11 +21,7 @@ def modelled_pool(rng: np.random.Generator, ycb_meshes: dict | None, count: int)
     (4-25 cm edges) and cylinders (5-12 cm across, 5-25 cm tall)."""
     import trimesh
 
-    out = {}
-    ycb = list((ycb_meshes or {}).items())
-    rng.shuffle(ycb)
-    for name, mesh in ycb[: max(0, min(len(ycb), count - 1))]:
-        out[name] = mesh
+    out = ycb_picks(rng, ycb_meshes, count)
     i = 0
     while len(out) < count:
         tall = rng.random() < 0.25  # now and then a pitcher-sized one
