@@ -129,3 +129,19 @@ def run_spec(spec, directory: Path, **kwargs):
     from goalscene.execution.run import run_scene
 
     return run_scene(write_spec(spec, directory), seed=1, estimator="ground-truth", out=directory / "run", **kwargs)
+
+
+# --- scene ICP tests -------------------------------------------------------------------------------------
+
+# three convex models [m]; the cylinder's spin about its axis is not observable
+ICP_MODELS = (
+    trimesh.creation.box(extents=(0.06, 0.04, 0.10)),
+    trimesh.creation.cylinder(radius=0.03, height=0.08, sections=32),
+    trimesh.creation.box(extents=(0.08, 0.05, 0.03)),
+)
+
+
+def surface_samples(mesh, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """`n` seeded points on `mesh`'s surface and their faces' outward normals, (n, 3) each [m]."""
+    pts, face = trimesh.sample.sample_surface(mesh, n, seed=seed)
+    return np.asarray(pts, np.float64), np.asarray(mesh.face_normals[face], np.float64)

@@ -3,22 +3,11 @@ on synthetic scenes whose observed points are sampled from the true poses."""
 
 import numpy as np
 import pytest
-import trimesh
+from helpers import ICP_MODELS as MODELS
+from helpers import surface_samples as _samples
 
 from goalscene.domain.rotations import exp_so3
 from goalscene.perception.icp import SceneICP, icp_reference
-
-# three convex models [m]; the cylinder's spin about its axis is not observable
-MODELS = (
-    trimesh.creation.box(extents=(0.06, 0.04, 0.10)),
-    trimesh.creation.cylinder(radius=0.03, height=0.08, sections=32),
-    trimesh.creation.box(extents=(0.08, 0.05, 0.03)),
-)
-
-
-def _samples(mesh, n, seed):
-    pts, face = trimesh.sample.sample_surface(mesh, n, seed=seed)
-    return np.asarray(pts, np.float64), np.asarray(mesh.face_normals[face], np.float64)
 
 
 def _scene(rng, K, n_model, n_obs, noise=0.0):

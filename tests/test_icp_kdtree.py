@@ -5,24 +5,14 @@ sample often faces away, so every fallback of the search runs)."""
 
 import numpy as np
 import pytest
-import trimesh
+from helpers import ICP_MODELS as MODELS
+from helpers import surface_samples as _samples
 
 from bench.icp import perturb as _near  # B copies, each object 1 cm and 5 degrees off
 from bench.icp import rough as _rough  # B copies, one object per scene turned at random
 from goalscene.domain.rotations import exp_so3
 from goalscene.perception import icp_kdtree
 from goalscene.perception.icp import SceneICP, icp_reference
-
-MODELS = (
-    trimesh.creation.box(extents=(0.06, 0.04, 0.10)),
-    trimesh.creation.cylinder(radius=0.03, height=0.08, sections=32),
-    trimesh.creation.box(extents=(0.08, 0.05, 0.03)),
-)
-
-
-def _samples(mesh, n, seed):
-    pts, face = trimesh.sample.sample_surface(mesh, n, seed=seed)
-    return np.asarray(pts, np.float64), np.asarray(mesh.face_normals[face], np.float64)
 
 
 @pytest.fixture(scope="module")
