@@ -79,6 +79,27 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def parse_options(items: list[str]) -> dict[str, object]:
+    """FIELD=VALUE strings as a dict, each value read as None, a bool, an int or a float (else the string)."""
+    out: dict[str, object] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise SystemExit(f"--option wants FIELD=VALUE, got {item!r}")
+        value: object = text
+        if text in ("None", "True", "False"):
+            value = {"None": None, "True": True, "False": False}[text]
+        else:
+            for kind in (int, float):
+                try:
+                    value = kind(text)
+                    break
+                except ValueError:
+                    pass
+        out[key] = value
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", type=int, default=10, help="v2 scenes to generate (default 10)")
@@ -92,6 +113,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--particles", type=int, default=None)
     ap.add_argument("--iterations", type=int, default=None)
     ap.add_argument("--resolution", type=float, default=None)
+    ap.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="a FilterParams field for an A/B run, e.g. min_visible=0.05 (repeatable; int, float, bool, None)",
+    )
+    ap.add_argument("--only", default=None, help="only the scenes whose name contains one of these (comma-separated)")
     args = ap.parse_args(argv)
 
     import tempfile
@@ -122,6 +151,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{len(scenes)} scenes written to {args.write_frames}")
             return 0
     opts = {"particles": args.particles, "iterations": args.iterations, "resolution": args.resolution}
+    opts.update(parse_options(args.option))
+    if args.only is not None:
+        keep = [w for w in args.only.split(",") if w]
+        scenes = [s for s in scenes if any(w in s[0] for w in keep)]
     opts = {k: v for k, v in opts.items() if v is not None} if args.estimator == "particle-filter" else {}
     configure_warp(quiet=True)  # stdout for the table
     est = load_estimator(args.estimator, device=args.device, **opts)

@@ -53,6 +53,17 @@ for s in "${steps[@]}"; do
         OUT=$OUT/v2-$c timeout "${V2_S:-300}" python3 -m bench.pose_v2 --frames /tmp/v2x/v2 --device cuda:0 \
           --particles "${c%x*}" --iterations "${c#*x}" 2>&1 | quiet | tail -16
       done ;;
+    v2ab)  # A/B variants of the v2 benchmark in one call: V2_AB is a ';'-separated list of bench.pose_v2
+      # arguments, one variant each, e.g. "--particles 100; --particles 100 --option min_visible=0.0";
+      # V2_ONLY restricts every variant to those scenes (bench.pose_v2 --only)
+      mkdir -p /tmp/v2x && tar xJf .gpu/v2.tar.xz -C /tmp/v2x
+      IFS=';' read -ra variants <<< "${V2_AB:?set V2_AB}"
+      for i in "${!variants[@]}"; do
+        v=${variants[$i]}; echo "### v$i:$v"; mkdir -p "$OUT/v2ab-$i"; echo "$v" > "$OUT/v2ab-$i/variant.txt"
+        # shellcheck disable=SC2086
+        OUT=$OUT/v2ab-$i timeout "${V2_S:-300}" python3 -m bench.pose_v2 --frames /tmp/v2x/v2 --device cuda:0 \
+          ${V2_ONLY:+--only $V2_ONLY} $v 2>&1 | quiet | grep -E "^v2-|^all|^objects|^sensor|^visible"
+      done ;;
     loop)  # the plan-and-execute table on the GPU: MuJoCo, Pinocchio, OMPL ... unpacked into /tmp/deps by
       # the call before (carry .gpu/deps, command `mkdir -p /tmp/deps && tar xJf .gpu/deps/deps312.tar.xz
       # -C /tmp/deps`; bench/gpu/prepare-loop.sh makes it); LOOP_ARGS, e.g. "--scenes seed,move1"
@@ -61,6 +72,6 @@ for s in "${steps[@]}"; do
       PYTHONPATH=$PYTHONPATH:/tmp/deps:/tmp/deps/cmeel.prefix/lib/python3.12/site-packages \
         timeout "${LOOP_S:-540}" python3 -m bench.run --device cuda:0 --csv "$OUT/loop/loop-gpu.csv" \
         ${LOOP_ARGS:-} 2>&1 | quiet | tail -30 ;;
-    *) echo "unknown step $s (steps: tests real baseline profile synth seed blas1 unpadded v2 loop)"; exit 2 ;;
+    *) echo "unknown step $s (steps: tests real baseline profile synth seed blas1 unpadded v2 v2ab loop)"; exit 2 ;;
   esac
 done
