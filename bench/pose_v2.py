@@ -168,7 +168,13 @@ def main(argv: list[str] | None = None) -> int:
         errs = pose_errors(estimate, frame, load_meshes(frame, names))
         for r in errs:
             rows.append(
-                {"scene": name, **r, "seconds": seconds, "categories": categories(by_name[r["object"]], labels)}
+                {
+                    "scene": name,
+                    **r,
+                    "seconds": seconds,
+                    "score": float(estimate.score),
+                    "categories": categories(by_name[r["object"]], labels),
+                }
             )
         ok = sum(r["ok"] for r in errs)
         print(f"{name:34s} {ok}/{len(errs)} < 1 cm  {seconds:7.1f} s", flush=True)

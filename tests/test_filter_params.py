@@ -36,14 +36,27 @@ def test_the_estimator_takes_its_devices_defaults():
     assert est.params.start_yaws == DEVICE_DEFAULTS["cpu"]["start_yaws"]
 
 
-def _proposals(params: FilterParams) -> Proposals:
+def _proposals(params: FilterParams, max_depth: float | None = None) -> Proposals:
     box = trimesh.creation.box(extents=(0.06, 0.04, 0.10))
     prior = ShapePrior.of(box, "cpu")
     plane = SupportPlane(np.array([0.0, -1.0, 0.0]), 0.1, 1.0, Pose(np.eye(4)))  # y = 0.1 m below the camera
     cells = np.array([[0.0, 0.05, 0.7], [0.01, 0.06, 0.7], [0.0, 0.07, 0.71]])
     fg = Foreground(points=cells, cells=cells, labels=np.zeros(len(cells), dtype=int), centres=cells[:1])
     K = CameraIntrinsics(500.0, 500.0, 320.0, 240.0, 640, 480)
-    return Proposals(params, [prior], plane, K, fg, np.random.default_rng(0))
+    return Proposals(params, [prior], plane, K, fg, np.random.default_rng(0), max_depth)
+
+
+def test_uniform_proposals_stay_within_the_frames_depth():
+    """Rays grazing the plane (just below the horizon here) meet it tens of metres out: without a
+    bound, uniform positions land there (x past 0.5 PARK reads as parked: exempt, invisible)."""
+    from goalscene.perception.filter.params import parked
+
+    params = FilterParams(data_fraction=0.0, resting_fraction=0.0)
+    free = _proposals(params).draw(0, 4000)
+    assert free[:, 2, 3].max() > 10.0
+    bounded = _proposals(params, max_depth=1.5).draw(0, 4000)
+    assert bounded[:, 2, 3].max() <= 1.5 and bounded[:, 2, 3].min() >= 0.2
+    assert not parked(bounded[:, None]).any()
 
 
 @pytest.mark.parametrize("yaws", [1, 2, 3])

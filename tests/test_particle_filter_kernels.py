@@ -30,8 +30,11 @@ def pf(tmp_path_factory):
 def _random_scenes(gt, rng, P=400):
     T = np.repeat(gt[None], P, axis=0)
     K = len(gt)
-    T[:, :, :3, :3] = exp_so3(rng.normal(size=(P * K, 3)) * 0.6).reshape(P, K, 3, 3) @ T[:, :, :3, :3]
-    T[:, :, :3, 3] += rng.normal(size=(P, K, 3)) * 0.04
+    scale = np.where(np.arange(P) % 6 == 5, 0.1, 1.0)[:, None, None]  # a sixth near the truth: mostly feasible
+    T[:, :, :3, :3] = (
+        exp_so3((rng.normal(size=(P, K, 3)) * 0.6 * scale).reshape(-1, 3)).reshape(P, K, 3, 3) @ T[:, :, :3, :3]
+    )
+    T[:, :, :3, 3] += rng.normal(size=(P, K, 3)) * 0.04 * scale
     T[: P // 4, 1, :3, 3] = T[: P // 4, 0, :3, 3] + rng.normal(size=(P // 4, 3)) * 0.02  # interpenetrating
     T[P // 4 : P // 3, 2, :3, 3] += [1.0, 0.0, 0.0]  # out of view
     return T
@@ -92,3 +95,45 @@ print("ok")
         timeout=300,
     )
     assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr[-2000:]
+
+
+@pytest.mark.parametrize("case", ["void", "seen-past"])
+@pytest.mark.parametrize("min_observed", [0.0, 0.2])
+def test_an_object_the_observation_does_not_bear_out_is_infeasible(pf, case, min_observed):
+    """Object 0 where the sensor returned almost nothing ("void": its readings dropped to a sparse
+    1 in 16, as in a far void with a few noisy returns) or where it saw past the object
+    ("seen-past": the object pulled 30 % nearer the camera, the table's readings now behind it).
+    Either way every probe on a reading escapes hiding, so the visibility test passes, and only
+    the observed fraction tells it from a view of the object; kernel and reference agree."""
+    import dataclasses
+
+    from goalscene.perception.filter.constraints import observed_fraction
+
+    pf, gt = pf
+    f, k = pf.frame, pf.frame.intrinsics
+    T = gt.copy()
+    depth = f.depth
+    if case == "void":
+        c = gt[0, :3, 3]
+        r = pf.priors[0].radius * k.fx / c[2]
+        u, v = k.fx * c[0] / c[2] + k.cx, k.fy * c[1] / c[2] + k.cy
+        vv, uu = np.mgrid[: k.height, : k.width]
+        hole = (np.hypot(uu - u, vv - v) < 1.5 * r) & ((uu % 4 != 0) | (vv % 4 != 0))
+        depth = np.where(hole, 0.0, f.depth)
+    else:
+        T[0, :3, 3] *= 0.7
+    params = FilterParams(particles=4, iterations=1, min_observed=min_observed)
+    seen = ParticleFilter(
+        load_meshes(f, pf.names),
+        pf.names,
+        dataclasses.replace(f, depth=depth),
+        np.random.default_rng(0),
+        params,
+        scorer=lambda T: np.zeros(len(T)),
+    )
+    assert observed_fraction(seen.priors[0], k, depth, T[:1])[0] < 0.1
+    assert observed_fraction(pf.priors[0], k, f.depth, gt[:1])[0] > 0.5
+    fast, ref = seen.violation(T[None]), seen.violation_reference(T[None])
+    np.testing.assert_allclose(fast, ref, atol=2e-4)
+    assert (ref[0] == 1.0) == (min_observed > 0)
+    assert seen.violation_reference(gt[None])[0] == (1.0 if case == "void" and min_observed else 0.0)

@@ -30,6 +30,8 @@ from goalscene.perception.filter.shapes import ShapePrior, StaticSolids
 from goalscene.perception.frames import Frame
 from goalscene.perception.support import SupportPlane, depth_points
 
+SEEN_PAST = 0.05  # [m] a reading this far behind an object's surface saw past it (the kernel's too)
+
 
 class ConstraintKernel:
     """`violation_reference` as one Warp launch (`kernels.constraints.scene_violation`) on `device`,
@@ -49,6 +51,7 @@ class ConstraintKernel:
         device: str = "cpu",
         capacity: int = 0,
         *,
+        min_observed: float = 0.0,
         penetration: float = 0.01,
         table: float = 0.01,
         static: StaticSolids | None = None,
@@ -97,6 +100,7 @@ class ConstraintKernel:
             wp.vec3(*plane.normal.astype(np.float32)),
             float(plane.offset),
             float(min_visible),
+            float(min_observed),
             float(table),
             float(penetration),
         ]
@@ -189,13 +193,16 @@ def violation_reference(
     table: float | None = None,
     static: StaticSolids | None = None,
     interior: bool = False,
+    min_observed: float = 0.0,
 ) -> np.ndarray:
     """Worst penetration per scene (P,) of scenes T (P, K, 4, 4) beyond its tolerance: into the
     table beyond `table` [m] (default `penetration`), into a `static` primitive or between objects
     beyond `penetration` [m] (the greatest own depth minus the other's signed distance over one's
     solid probes: a lower bound on the separating translation, with the other's
     `ShapePrior.signed_distance` never below the exact one), or 1 for an object out of view or
-    hidden (less than `min_visible` of it visible); objects parked out of view (`parked`) are
+    hidden (less than `min_visible` of it visible) or put where the sensor saw nothing or saw past
+    it (less than `min_observed` of it borne out: `observed_fraction`); objects parked out of view
+    (`parked`) are
     exempt. Between objects, the interior probes count only with `interior` (else the surface
     probes alone: the depth of one's surface in the other, as before the interior probes;
     `FilterParams.interior_probes`). NumPy, slow: the definition `ConstraintKernel` is tested
@@ -213,6 +220,7 @@ def violation_reference(
         u, v = kin.fx * c[:, 0] / z + kin.cx, kin.fy * c[:, 1] / z + kin.cy
         out = (c[:, 2] <= 0) | (u < 0) | (u > kin.width) | (v < 0) | (v > kin.height)
         bad = out | (visible_fraction(prior, kin, frame.depth, T[:, k]) < min_visible)
+        bad |= observed_fraction(prior, kin, frame.depth, T[:, k]) < min_observed
         hull = np.einsum("pij,hj->phi", T[:, k, :3, :3], prior.hull) + T[:, k, None, :3, 3]
         sink = np.maximum(-(hull @ nrm + plane.offset).min(axis=1) - table, 0.0)
         if static is not None and len(static):
@@ -257,8 +265,28 @@ def table_tolerance(
 
 def visible_fraction(prior: ShapePrior, kin: CameraIntrinsics, depth: np.ndarray, T: np.ndarray) -> np.ndarray:
     """Per pose (P,) of one object (T (P, 4, 4) T_camera_object), the fraction of its camera-facing
-    probe points that the observed `depth` (H, W) [m] does not hide (an observed surface more than
-    1.5 cm in front of them); 0 where no probe point lands on a valid reading."""
+    probe points on a reading that the observed `depth` (H, W) [m] does not hide (an observed
+    surface more than 1.5 cm in front of them); 0 where no probe point lands on a valid reading."""
+    counted, d, x = _probe_readings(prior, kin, depth, T)[1:]
+    seen = counted & (d > x[..., 2] - 0.015)
+    return seen.sum(axis=1) / np.maximum(counted.sum(axis=1), 1)
+
+
+def observed_fraction(prior: ShapePrior, kin: CameraIntrinsics, depth: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """Per pose (P,) of one object (T (P, 4, 4)), the fraction of its camera-facing probe points in
+    the image that the observed `depth` bears out: a reading there, at most `SEEN_PAST` behind the probe
+    (1 where none lands in the image). Where the sensor returned nothing (beyond its range, a void
+    past the table's far end) or saw past the object's surface, the object is not: put there, it
+    would explain no pixel and cost little. A true object shows on most of its surface, and no
+    reading lies behind it."""
+    in_view, counted, d, x = _probe_readings(prior, kin, depth, T)
+    borne = counted & (d < x[..., 2] + SEEN_PAST)
+    return np.where(in_view.any(axis=1), borne.sum(axis=1) / np.maximum(in_view.sum(axis=1), 1), 1.0)
+
+
+def _probe_readings(prior: ShapePrior, kin: CameraIntrinsics, depth: np.ndarray, T: np.ndarray) -> tuple:
+    """Of poses T (P, 4, 4) of one object: which camera-facing probe points land in the image (P, M),
+    which of those on a reading (P, M), the readings (P, M) [m] and the probes (P, M, 3) [m]."""
     x = np.einsum("pij,mj->pmi", T[:, :3, :3], prior.probe) + T[:, None, :3, 3]
     n = np.einsum("pij,mj->pmi", T[:, :3, :3], prior.probe_normals)
     facing = np.einsum("pmi,pmi->pm", n, x) < 0
@@ -267,9 +295,8 @@ def visible_fraction(prior: ShapePrior, kin: CameraIntrinsics, depth: np.ndarray
     v = np.rint(kin.fy * x[..., 1] / z + kin.cy).astype(np.int64)
     inside = (x[..., 2] > 0) & (u >= 0) & (u < kin.width) & (v >= 0) & (v < kin.height)
     d = np.where(inside, depth[np.clip(v, 0, kin.height - 1), np.clip(u, 0, kin.width - 1)], 0.0)
-    counted = facing & inside & (d > 0)
-    seen = counted & (d > x[..., 2] - 0.015)
-    return seen.sum(axis=1) / np.maximum(counted.sum(axis=1), 1)
+    in_view = facing & inside
+    return in_view, in_view & (d > 0), d, x
 
 
 def constrain(lw: np.ndarray, violation: np.ndarray, parts: Sequence | None = None) -> np.ndarray:

@@ -131,7 +131,8 @@ class ParticleFilter:
             static=self.static,
             device=device,
         )
-        self.proposals = Proposals(p, self.priors, self.plane, frame.intrinsics, self.foreground, rng)
+        far = float(np.quantile(frame.depth[frame.depth > 0], 0.99)) + r_max  # no proposal behind every reading
+        self.proposals = Proposals(p, self.priors, self.plane, frame.intrinsics, self.foreground, rng, far)
         if scorer is None:
             from goalscene.perception.models import ModelLibrary
 
@@ -150,6 +151,7 @@ class ParticleFilter:
             p.min_visible,
             dev,
             capacity,
+            min_observed=p.min_observed,
             penetration=p.penetration,
             table=self.table_tolerance,
             static=None if static is None else static_solids(static, frame.T_world_camera),
@@ -187,6 +189,7 @@ class ParticleFilter:
             self.table_tolerance,
             k.static,
             p.interior_probes,
+            p.min_observed,
         )
 
     def constrained(self, T: np.ndarray, lw: np.ndarray, parts: Sequence | None = None) -> np.ndarray:

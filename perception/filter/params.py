@@ -56,6 +56,12 @@ class FilterParams:
     min_object_height: a cluster of points above the plane lower than this [m] is not an object;
     min_visible: the least share of an object's camera-facing surface not hidden behind the
     observed depth (the expected objects are in view: none may hide wholly behind another);
+    min_observed: the least share of an object's camera-facing surface in the image that the
+    observation bears out, a reading there at most 5 cm behind it (no object is put where the
+    sensor returned nothing, e.g. beyond its range, or where it saw past the object: there it would
+    explain no pixel and cost little). The true objects of the synthetic and real test frames have
+    0.45-0.91 of it borne out (no reading behind any of them), the far-off poses the filter used
+    to leave objects at 0.0-0.02 (`constraints.observed_fraction`; 0: off);
     penetration: tolerated penetration [m] into another object (a conservative depth: never deeper
     than the meshes' exact one) and the least tolerated sinking into the table (which grows to the
     plane fit's residual: `constraints.table_tolerance`);
@@ -105,6 +111,7 @@ class FilterParams:
     cluster_radius: float = 0.012
     min_object_height: float = 0.025
     min_visible: float = 0.1
+    min_observed: float = 0.2
     penetration: float = 0.01
     constraints: bool = True
     interior_probes: bool = False

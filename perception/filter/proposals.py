@@ -39,7 +39,10 @@ def _poses(R: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 class Proposals:
     """Pose proposals of the objects of one frame (their `priors`), over its `plane` and
-    `foreground`, drawn from `rng`. Poses are (n, 4, 4) T_camera_object [m]."""
+    `foreground`, drawn from `rng`; `max_depth` [m]: the depth beyond which no uniform position is
+    drawn (the frame's farthest readings: a position behind every observed surface is hidden, and
+    a ray grazing the plane would otherwise reach it hundreds of metres out; None: the plane alone
+    bounds them). Poses are (n, 4, 4) T_camera_object [m]."""
 
     def __init__(
         self,
@@ -49,9 +52,11 @@ class Proposals:
         intrinsics: CameraIntrinsics,
         foreground: Foreground,
         rng: np.random.Generator,
+        max_depth: float | None = None,
     ) -> None:
         self.params, self.priors, self.plane = params, list(priors), plane
         self.intrinsics, self.foreground, self.rng = intrinsics, foreground, rng
+        self.max_depth = np.inf if max_depth is None else float(max_depth)
         # per object, the 6 rotations (6, 3, 3) turning each of its box-face axes into the table
         self.face_down = [np.stack([align(a, -plane.normal) for a in q.face_axes]) for q in self.priors]
 
@@ -80,12 +85,13 @@ class Proposals:
         return self.orient(k, pos, seed_height=seed_h)
 
     def _uniform_positions(self, n: int) -> np.ndarray:
-        """`n` positions (n, 3) uniform over the camera's view, up to 30 cm above the plane."""
+        """`n` positions (n, 3) uniform over the camera's view, up to 30 cm above the plane and no
+        deeper than `max_depth`."""
         k_, rng, plane = self.intrinsics, self.rng, self.plane
         u, v = rng.uniform(0, k_.width, n), rng.uniform(0, k_.height, n)
         ray = np.stack([(u - k_.cx) / k_.fx, (v - k_.cy) / k_.fy, np.ones(n)], 1)
         t_plane = -plane.offset / (ray @ plane.normal)
-        t_plane = np.where(t_plane > 0, t_plane, 1.0)
+        t_plane = np.minimum(np.where(t_plane > 0, t_plane, 1.0), max(self.max_depth, 0.2))  # ray z = 1: t is depth
         h_ray = -(ray @ plane.normal)  # height lost per unit t
         t_lo = np.maximum(0.2, t_plane - 0.3 / np.maximum(h_ray, 1e-3))
         return ray * rng.uniform(t_lo, t_plane)[:, None]

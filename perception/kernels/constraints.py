@@ -20,9 +20,12 @@ def out_of_sight(
     cx: float,
     cy: float,
     min_visible: float,
+    min_observed: float,
 ) -> float:
-    """1 if the object posed (Ra, ta) has its centre projecting out of the image, or fewer than
-    `min_visible` of its camera-facing probe points (probe[start:end], model frame) escape hiding
+    """1 if the object posed (Ra, ta) has its centre projecting out of the image, fewer than
+    `min_observed` of its camera-facing probe points (probe[start:end], model frame) that land in the
+    image land on a depth reading at most 5 cm behind them (the sensor neither returned nothing
+    there nor saw past the object), or fewer than `min_visible` of those on a reading escape hiding
     behind the observed `depth` (more than 1.5 cm in front of them); else 0."""
     height = depth.shape[0]
     width = depth.shape[1]
@@ -32,6 +35,8 @@ def out_of_sight(
     v = fy * ta[1] / z + cy
     if ta[2] <= 0.0 or u < 0.0 or u > float(width) or v < 0.0 or v > float(height):
         worst = 1.0
+    in_view = int(0)
+    borne = int(0)
     counted = int(0)
     seen = int(0)
     for i in range(start, end):
@@ -41,12 +46,15 @@ def out_of_sight(
             ui = int(wp.round(fx * x[0] / x[2] + cx))
             vi = int(wp.round(fy * x[1] / x[2] + cy))
             if ui >= 0 and ui < width and vi >= 0 and vi < height:
+                in_view += 1
                 d = depth[vi, ui]
                 if d > 0.0:
                     counted += 1
+                    if d < x[2] + 0.05:
+                        borne += 1
                     if d > x[2] - 0.015:
                         seen += 1
-    if float(seen) / float(wp.max(counted, 1)) < min_visible:
+    if float(seen) / float(wp.max(counted, 1)) < min_visible or float(borne) < min_observed * float(in_view):
         worst = wp.max(worst, 1.0)
     return worst
 
@@ -246,14 +254,16 @@ def scene_violation(
     plane_n: wp.vec3,
     plane_d: float,
     min_visible: float,
+    min_observed: float,
     table_tolerance: float,
     penetration: float,
     out: wp.array2d(dtype=float),
 ):
     """Per (particle p, object a), the worst violation [m] of object a in scene p beyond the
     tolerances (0 if none, or if a is not active in p; active (P, K)): 1 if its centre projects out
-    of the image or less than `min_visible` of its camera-facing probe points escape hiding behind
-    the observed `depth` (H, W) [m] (more than 1.5 cm in front); else the deepest sinking of its
+    of the image, less than `min_observed` of its camera-facing probe points in the image land on a
+    reading at most 5 cm behind them, or less than `min_visible` of those on a reading escape
+    hiding behind the observed `depth` (H, W) [m] (more than 1.5 cm in front: `out_of_sight`); else the deepest sinking of its
     hull points into the plane (n . x + d = 0) beyond `table_tolerance` [m], of its solid probes
     into the `n_static` static primitives (`static_depth`) beyond `penetration` [m], or of another
     active object b's solid probes solid[solid_start[b]:pair_end[b]] (its surface probes alone, or
@@ -267,7 +277,19 @@ def scene_violation(
     Ra = R[p, a]
     ta = t[p, a]
     worst = out_of_sight(
-        Ra, ta, probe, probe_normal, probe_start[a], probe_start[a + 1], depth, fx, fy, cx, cy, min_visible
+        Ra,
+        ta,
+        probe,
+        probe_normal,
+        probe_start[a],
+        probe_start[a + 1],
+        depth,
+        fx,
+        fy,
+        cx,
+        cy,
+        min_visible,
+        min_observed,
     )
     sink = sinking(Ra, ta, hull, hull_start[a], hull_start[a + 1], plane_n, plane_d)
     worst = wp.max(worst, wp.max(sink - table_tolerance, 0.0))
