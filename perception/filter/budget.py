@@ -33,11 +33,12 @@ MAX_BUDGET = 86400.0
 # seconds are its own, its 1 serves only before anything is measured). A plan may scale them (the
 # filter's, by its numbers of objects and pairs: `work_plan`); each kind's own measured seconds
 # replace its prior once a piece of it has run (`WorkMeter.rate`). The global moves' kinds:
-# "swaps", "exchange", "replace" (leave-one-out) and "replace-pairs" (leave-two-out).
+# "assign", "swaps", "exchange", "replace" (leave-one-out) and "replace-pairs" (leave-two-out).
 PRIOR_UNITS = {
     "iteration": 1.0,
     "multistart": 30.0,  # one job of a multi-start (one kept partial scene's)
     "inject": 12.0,
+    "assign": 60.0,
     "swaps": 30.0,
     "exchange": 60.0,
     "replace": 60.0,
@@ -46,7 +47,7 @@ PRIOR_UNITS = {
 }
 # Where a kind has not run yet, the kind whose measured rate (seconds per prior unit) stands in for
 # it: ICP and multi-start work is like a multi-start.
-LIKE = {k: "multistart" for k in ("inject", "swaps", "exchange", "replace", "replace-pairs", "refine")}
+LIKE = {k: "multistart" for k in ("inject", "assign", "swaps", "exchange", "replace", "replace-pairs", "refine")}
 
 
 def check_budget(seconds: float | None) -> None:
@@ -68,18 +69,26 @@ def work_plan(p: FilterParams, K: int, n_search: int) -> tuple[dict[str, int], d
     rounds = 2 if chunks > 1 else 1  # the global moves follow the joint stage's first and last chunks
     pairs = K * (K - 1) // 2
     beam = max(1, min(p.beam, p.particles // 8))  # as ParticleFilter.search keeps them
-    plan = {
+    plan = {  # per restart (`restarts`), the final refinement once
         "iteration": p.iterations,
         "multistart": 1 + (K - 1) * beam if n_search else 0,  # jobs: at most one per kept partial scene
         "inject": (K if n_search else 0) + chunks,
+        "assign": rounds if p.assign and K > 2 else 0,
         "swaps": rounds if p.swaps and K > 1 else 0,
         "exchange": rounds if p.exchange else 0,
         "replace": rounds if p.replace and K > 1 else 0,
         "replace-pairs": 1 if p.replace and K > 1 else 0,
-        "refine": 1 if p.refine_top > 0 else 0,
     }
+    plan = {k: n * p.restarts for k, n in plan.items()}
+    plan["refine"] = 1 if p.refine_top > 0 else 0
     # in a multi-start job's 30 units, as measured on YCB-Video 000001 on the CPU (bench/NOTES.md)
-    priors = {"swaps": 27.0 * pairs, "exchange": 33.0 * (pairs + K), "replace": 57.0 * K, "replace-pairs": 129.0 * K}
+    priors = {
+        "assign": 30.0 * K,
+        "swaps": 27.0 * pairs,
+        "exchange": 33.0 * (pairs + K),
+        "replace": 57.0 * K,
+        "replace-pairs": 129.0 * K,
+    }
     return plan, priors
 
 

@@ -331,7 +331,8 @@ class ParticleFilter:
         """Per-object beam search (each object in turn, the ones before it placed, the ones after
         it parked; `beam` distinct partial scenes kept, each with its own population), then the
         joint filter over all objects with the global moves, then ICP refinement. The first
-        `search_fraction` of the iterations go to the per-object stage.
+        `search_fraction` of the iterations go to the per-object stage. With `restarts` > 1 the
+        search and the joint filter run again from scratch, and the best-scoring run is refined.
 
         `progress` hears of every stage's work (`budget.WorkMeter`: iteration-equivalents; done ==
         total once, as the run returns). With a `deadline` (default: `params.budget` from now, or
@@ -346,12 +347,26 @@ class ParticleFilter:
         plan, priors = work_plan(p, K, n_search)
         meter = WorkMeter(progress, plan, deadline if deadline is not None else Deadline(p.budget), priors=priors)
         trace: list[float] = []
-        if n_search:
-            T, _, best = self.search(n_search, trace, meter)
-        else:
-            T, best = self.initial_particles(), Hypothesis(self.parked_scene(), -np.inf)
-        stages["search"] = time.perf_counter() - t0
-        T, lw, best = self.joint(T, best, N - n_search, 0.3 if n_search else 0.0, trace, meter, stages)
+        kept: tuple[np.ndarray, np.ndarray, Hypothesis] | None = None
+        for restart in range(p.restarts):  # the best-scoring run's particles and scene go on
+            if restart and meter.out_of_time("search"):
+                break
+            t1 = time.perf_counter()
+            try:
+                if n_search:
+                    T, _, best = self.search(n_search, trace, meter)
+                else:
+                    T, best = self.initial_particles(), Hypothesis(self.parked_scene(), -np.inf)
+            except PerceptionBudgetError:
+                if kept is None:
+                    raise
+                break  # a restart cut short before it placed every object: the earlier run stands
+            stages["search"] += time.perf_counter() - t1
+            run = self.joint(T, best, N - n_search, 0.3 if n_search else 0.0, trace, meter, stages)
+            if kept is None or run[2].score > kept[2].score:
+                kept = run
+        assert kept is not None
+        T, lw, best = kept
         weights = normalized_weights(annealed_lambda(lw, p.ess_end) * lw)
         t1 = time.perf_counter()
         if p.refine_top > 0 and not meter.out_of_time("refine"):
@@ -467,7 +482,8 @@ class ParticleFilter:
     def global_moves(
         self, T: np.ndarray, lw: np.ndarray, best: Hypothesis, last: bool, meter: WorkMeter | None = None
     ) -> Hypothesis:
-        """The enabled global moves on `best`, in turn: pair swaps, then the assignment exchange,
+        """The enabled global moves on `best`, in turn: the assignment of objects to places, pair
+        swaps, then the assignment exchange,
         leave-one-out and (`last`) leave-two-out; after the swaps and after the others, the best so
         far takes the place of the worst of particles T, scores lw (in place). Each kind of move
         is reported to `meter`; one predicted to end past its deadline is skipped
@@ -475,6 +491,7 @@ class ParticleFilter:
         call, its work dropped (`MoveCut`)."""
         p, K = self.params, len(self.names)
         kinds = [
+            ("assign", p.assign and K > 2, lambda b: moves.assignment(self, b)),
             ("swaps", p.swaps and K > 1, lambda b: moves.swaps(self, b)),
             ("exchange", p.exchange, lambda b: moves.exchange(self, b)),
             ("replace", p.replace and K > 1, lambda b: moves.replace(self, b)),
@@ -490,7 +507,7 @@ class ParticleFilter:
                 continue
             finally:
                 self.moves_meter = None
-            if kind == "swaps":
+            if kind in ("assign", "swaps"):
                 _put_best(T, lw, best)
             if meter is not None:
                 meter.done(kind, best.score, "moves")

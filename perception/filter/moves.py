@@ -1,6 +1,7 @@
 """The filter's global moves on its best scene, each kept only where the whole-scene score
 improves: pair swaps of places (`swaps`), the assignment exchange (`exchange`), and the
-leave-one-out / leave-two-out re-search (`replace`).
+leave-one-out / leave-two-out re-search (`replace`), and the assignment of objects to places
+solved for all at once (`assignment`).
 
 The moves of a kind are searched together (each step of all of them one scoring and one ICP
 call, `best_of_steps`) and tested in order (`keep_first_better`); after a kept one that shifted an
@@ -240,3 +241,78 @@ def replace(pf: ParticleFilter, best: Hypothesis, pairs: bool = False) -> Hypoth
         best, stop = keep_first_better(pf, best, base, np.stack(Ts), None)
         groups = [] if stop is None else groups[stop + 1 :]
     return best
+
+
+def _regions(pf: ParticleFilter, T: np.ndarray) -> tuple[list[np.ndarray], list[int]]:
+    """The places of scene T (K, 4, 4) an object could take: the foreground cells each object
+    explains (within 1 cm, 10 cells or more), then each cluster of cells no object explains; and
+    per place the object whose it is (-1 for a cluster)."""
+    fg, K = pf.foreground, len(pf.priors)
+    d, own = nearest_surface(fg.cells, pf.priors, T, range(K), 0.01)
+    places, owners = [], []
+    for k in range(K):
+        mine = (own == k) & (d < 0.01)
+        if mine.sum() >= 10:
+            places.append(fg.cells[mine])
+            owners.append(k)
+    for cells in unexplained_clusters(fg, pf.priors, T, pf.params.cluster_radius):
+        places.append(cells)
+        owners.append(-1)
+    return places, owners
+
+
+def assignment(pf: ParticleFilter, best: Hypothesis) -> Hypothesis:
+    """The assignment move: which object belongs at which place, solved for all objects at once.
+    A scene whose objects sit at each other's places in a cycle (a box where a brick is, the brick
+    where a cylinder is, ...) is a local optimum no pair swap leaves: each single exchange scores
+    worse. Each object j is fitted at each place i (`_regions`: the cells an object explains, and
+    the clusters none does) with the others in place, the one whose place it is and j itself taken
+    out (canonical poses over the cells, `Proposals.canonical`, ICP of j only); its gain there is
+    that scene's score less the same scene without j. The gains' best one-to-one assignment
+    (`scipy.optimize.linear_sum_assignment`), where it differs from the present one, moves each
+    reassigned object to its fitted pose there; ICP of all, and kept if the whole scene scores
+    better (`keep_first_better`). One ICP call and two scoring calls for all the fits."""
+    from scipy.optimize import linear_sum_assignment
+
+    K = len(pf.priors)
+    base = best.poses
+    places, owners = _regions(pf, base)
+    if len(places) < 2:
+        return best
+    cand, rows, empties = [], [], []
+    for i, (cells, owner) in enumerate(zip(places, owners)):
+        for j in range(K):
+            T = base.copy()
+            T[[j] + ([owner] if owner >= 0 else []), 0, 3] += PARK
+            empties.append(T)
+            poses = pf.proposals.canonical(j, cells)
+            fit = np.repeat(T[None], len(poses), axis=0)
+            fit[:, j] = poses
+            cand.append(fit)
+            rows.append((i, j))
+    sizes = [len(c) for c in cand]
+    fitted = pf.coarse_icp(
+        np.concatenate(cand),
+        iterations=10,
+        max_distance=pf.params.icp_max_distance,
+        movable=object_rows(K, [j for _, j in rows], sizes),
+    )
+    parts = spans(sizes)
+    scores = pf.score(fitted, parts)
+    without = pf.score(np.stack(empties), [np.array([n]) for n in range(len(empties))])
+    gain = np.full((K, len(places)), -1e9)
+    pose = np.empty((K, len(places), 4, 4))
+    for n, ((i, j), part) in enumerate(zip(rows, parts)):
+        m = part.start + int(np.argmax(scores[part]))
+        if np.isfinite(scores[m]) and np.isfinite(without[n]):
+            gain[j, i] = scores[m] - without[n]
+            pose[j, i] = fitted[m, j]
+    objs, assigned = linear_sum_assignment(-gain)
+    T = base.copy()
+    moved = False
+    for j, i in zip(objs.tolist(), assigned.tolist()):
+        if owners[i] != j and gain[j, i] > -1e9:
+            T[j], moved = pose[j, i], True
+    if not moved:
+        return best
+    return keep_first_better(pf, best, base, T[None], None)[0]

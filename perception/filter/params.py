@@ -73,6 +73,11 @@ class FilterParams:
     refine_top: how many of the best distinct hypotheses ICP refines (0: none);
     search_fraction: the share of the iterations spent on the per-object search;
     oversample: proposals drawn per particle when an object's search starts;
+    assign: test the best one-to-one assignment of the objects to the places the estimate and the
+    unexplained clusters hold (`moves.assignment`: undoes a cycle of misplaced objects, which no
+    pair swap can), with three objects or more; off (the default): on, the 20 v2 scenes at the
+    CPU's defaults fell from 77.1 % to 74.7 % of objects < 1 cm (6-8 objects 62 -> 48 %;
+    bench/NOTES.md), not yet measured on a GPU;
     swaps: test exchanging each pair of objects' places once the joint stage has started;
     exchange: test re-seeding each object at each cluster of points the estimate leaves unexplained
     (the assignment exchange, with the pair swaps);
@@ -80,6 +85,9 @@ class FilterParams:
     in place (the leave-one-out and leave-two-out moves);
     beam: distinct partial scenes the per-object search keeps (each with particles / beam of the
     particles), so that a first object put in the wrong place need not doom the rest;
+    restarts: the search and the joint filter run this many times from scratch (the same set-up,
+    the generator's stream going on), and the best-scoring scene of all is refined: a search that
+    missed the truth's basin (the truth scoring above the estimate) gets another draw;
     icp_iterations, icp_max_distance: the refinement's iterations and correspondence distance [m];
     score_batch: the most scenes one likelihood call scores (the moves batch thousands; a larger
     batch is split; at least `particles`);
@@ -118,10 +126,12 @@ class FilterParams:
     refine_top: int = 4
     search_fraction: float = 0.5
     oversample: int = 4
+    assign: bool = False
     swaps: bool = True
     exchange: bool = True
     replace: bool = True
     beam: int = 5
+    restarts: int = 1
     icp_iterations: int = 30
     icp_max_distance: float = 0.02
     score_batch: int = 2048
@@ -134,8 +144,11 @@ class FilterParams:
             raise ValueError(f"need at least 2 particles and 1 iteration, got {self.particles}, {self.iterations}")
         if self.resolution is not None and not 0 < self.resolution <= 1:
             raise ValueError(f"resolution must be in (0, 1], got {self.resolution}")
-        if self.start_yaws < 1 or self.move_fits < 1:
-            raise ValueError(f"start_yaws and move_fits must be >= 1, got {self.start_yaws}, {self.move_fits}")
+        if self.start_yaws < 1 or self.move_fits < 1 or self.restarts < 1:
+            raise ValueError(
+                f"start_yaws, move_fits and restarts must be >= 1, got {self.start_yaws}, {self.move_fits}, "
+                f"{self.restarts}"
+            )
         from goalscene.perception.filter.budget import check_budget
 
         check_budget(self.budget)
