@@ -145,3 +145,16 @@ def surface_samples(mesh, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """`n` seeded points on `mesh`'s surface and their faces' outward normals, (n, 3) each [m]."""
     pts, face = trimesh.sample.sample_surface(mesh, n, seed=seed)
     return np.asarray(pts, np.float64), np.asarray(mesh.face_normals[face], np.float64)
+
+
+def pose_cost(target: np.ndarray, rotation_scale: float = 0.2, weight: float = 1e4):
+    """A scene scorer we can compute by hand: minus `weight` times each object's squared pose error
+    to `target` (K, 4, 4), position in cm and rotation in units of `rotation_scale` [rad]."""
+    from goalscene.domain.rotations import rotation_angle
+
+    def score(T: np.ndarray) -> np.ndarray:
+        dt = np.linalg.norm(T[:, :, :3, 3] - target[None, :, :3, 3], axis=2)
+        dr = rotation_angle(T[:, :, :3, :3], target[None, :, :3, :3])
+        return -weight * np.sum((dt / 0.01) ** 2 + (dr / rotation_scale) ** 2, axis=1)
+
+    return score

@@ -3,8 +3,8 @@ the best-scoring run goes on; one restart is the filter as it was."""
 
 import numpy as np
 import pytest
+from helpers import pose_cost
 
-from goalscene.domain.rotations import rotation_angle
 from goalscene.perception.filter import FilterParams, ParticleFilter
 from goalscene.perception.frames import load_meshes
 from goalscene.perception.synthetic import PRIMESENSE, synthetic_frame
@@ -18,11 +18,7 @@ def frame(tmp_path_factory):
     names = list(f.ground_truth)
     gt = np.stack([f.ground_truth[n].matrix for n in names])
 
-    def score(T: np.ndarray) -> np.ndarray:  # minus each object's pose error to the truth
-        dt = np.linalg.norm(T[:, :, :3, 3] - gt[None, :, :3, 3], axis=2)
-        return -np.sum((dt / 0.01) ** 2 + rotation_angle(T[:, :, :3, :3], gt[None, :, :3, :3]) ** 2, axis=1)
-
-    return f, names, load_meshes(f, names), score
+    return f, names, load_meshes(f, names), pose_cost(gt, rotation_scale=1.0, weight=1.0)
 
 
 def _run(frame, restarts: int):

@@ -4,20 +4,11 @@ with a hand-made cost (each object's pose error to the truth), so the right answ
 
 import numpy as np
 import pytest
+from helpers import pose_cost
 
-from goalscene.domain.rotations import rotation_angle
 from goalscene.perception.filter import FilterParams, Hypothesis, ParticleFilter, moves
 from goalscene.perception.frames import load_meshes
 from goalscene.perception.synthetic import PRIMESENSE, synthetic_frame
-
-
-def _pose_cost(target: np.ndarray):
-    def score(T: np.ndarray) -> np.ndarray:
-        dt = np.linalg.norm(T[:, :, :3, 3] - target[None, :, :3, 3], axis=2)
-        dr = rotation_angle(T[:, :, :3, :3], target[None, :, :3, :3])
-        return -np.sum((dt / 0.01) ** 2 + (dr / 0.5) ** 2, axis=1)
-
-    return score
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +19,7 @@ def three(tmp_path_factory):
     )
     names = list(f.ground_truth)
     gt = np.stack([f.ground_truth[n].matrix for n in names])
-    score = _pose_cost(gt)
+    score = pose_cost(gt, rotation_scale=0.5, weight=1.0)
     params = FilterParams(particles=50, iterations=1, constraints=False)
     return gt, score, ParticleFilter(load_meshes(f, names), names, f, np.random.default_rng(0), params, scorer=score)
 

@@ -4,7 +4,7 @@ compute by hand, and its convergence on a small synthetic scene with the Warp CP
 import numpy as np
 import pytest
 import trimesh
-from helpers import YCBV_FRAME
+from helpers import YCBV_FRAME, pose_cost
 from scipy.spatial.transform import Rotation
 
 from goalscene.domain.rotations import exp_so3, random_rotations, rotation_angle
@@ -102,23 +102,12 @@ def scene(tmp_path_factory):
     return f, names, load_meshes(f, names)
 
 
-def _pose_cost(target: np.ndarray):
-    """A scorer we can compute by hand: minus the squared pose error to `target` (K, 4, 4)."""
-
-    def score(T: np.ndarray) -> np.ndarray:
-        dt = np.linalg.norm(T[:, :, :3, 3] - target[None, :, :3, 3], axis=2)
-        dr = rotation_angle(T[:, :, :3, :3], target[None, :, :3, :3])
-        return -1e4 * np.sum((dt / 0.01) ** 2 + (dr / 0.2) ** 2, axis=1)
-
-    return score
-
-
 def _hand_scored(scene, seed: int, particles: int):
     """The scene's ground truth gt (K, 4, 4), the hand-computed scorer toward it, and a filter
     (`particles`, one iteration, generator `seed`) that scores with it."""
     f, names, meshes = scene
     gt = np.stack([f.ground_truth[n].matrix for n in names])
-    score = _pose_cost(gt)
+    score = pose_cost(gt)
     pf = ParticleFilter(
         meshes, names, f, np.random.default_rng(seed), FilterParams(particles=particles, iterations=1), scorer=score
     )
@@ -129,7 +118,7 @@ def test_search_converges_with_a_scorer_computed_by_hand(scene):
     f, names, meshes = scene
     gt = np.stack([f.ground_truth[n].matrix for n in names])
     params = FilterParams(particles=80, iterations=120, refine_top=0, swaps=False)
-    pf = ParticleFilter(meshes, names, f, np.random.default_rng(0), params, scorer=_pose_cost(gt))
+    pf = ParticleFilter(meshes, names, f, np.random.default_rng(0), params, scorer=pose_cost(gt))
     res = pf.run()
     assert len(res.trace) == 120 and np.all(np.diff(res.trace) >= 0)  # the best never gets worse
     for k in range(2):
@@ -324,9 +313,9 @@ def test_batched_multistarts_equal_one_by_one(scene):
     away[2][0, 0, 3] += 50.0
     away[2][0, 1, 3] += 0.02
     jobs = [(0, away[0], 30, [1]), (1, away[1], None, [0]), (0, away[2], 30, [])]
-    pf = ParticleFilter(meshes, names, f, np.random.default_rng(5), params, scorer=_pose_cost(gt))
+    pf = ParticleFilter(meshes, names, f, np.random.default_rng(5), params, scorer=pose_cost(gt))
     batched = pf.multistarts([Job(*job) for job in jobs])
-    pf = ParticleFilter(meshes, names, f, np.random.default_rng(5), params, scorer=_pose_cost(gt))
+    pf = ParticleFilter(meshes, names, f, np.random.default_rng(5), params, scorer=pose_cost(gt))
     for job, (cand, lw, weights) in zip(jobs, batched):
         want = pf.multistarts([Job(*job)])[0]
         np.testing.assert_array_equal(cand, want.scenes)

@@ -28,14 +28,18 @@ while their diffusion anneals. Beyond the seed:
   effective sample size (from half the particles down to a tenth), so the filter is independent of
   the likelihood's absolute scale (resolution, pixel counts);
 - physical constraints: a hypothesis whose object sinks into the table, or into another object,
-  beyond a tolerance, or whose object is out of view or wholly hidden behind the observed surface,
+  beyond a tolerance, or whose object is out of view, wholly hidden behind the observed surface or
+  not borne out by it (put where the sensor returned nothing or saw past it: `min_observed`),
   gets zero weight (exact convex-hull heights; voxel signed-distance grids; probe points);
 - objects not placed yet, or taken out to be searched again, are parked out of view (`PARK`):
   they render nothing and no constraint applies to them;
 - local refinement of the best hypotheses by multi-object point-to-plane ICP, batched over scenes
   (`perception.icp.SceneICP`: Warp kernels on a GPU, SciPy KD-trees on the CPU, so it runs where
   open3d is absent), each observed point pulling on the object nearest to it; the refined
-  hypotheses go back into the particle set after each stage.
+  hypotheses go back into the particle set after each stage;
+- opt-in: restarts of the search and joint filter from scratch, the best-scoring run refined
+  (`restarts`), and an assignment move that solves which object belongs at which place for all
+  at once (`assign`; both measured in bench/NOTES.md).
 
 The scoring is pluggable: any callable mapping poses (P, K, 4, 4) to log-likelihoods (P,);
 `RenderScorer` wraps `perception.likelihood.SceneLikelihood` (Warp, CPU or CUDA) at a reduced
@@ -50,7 +54,7 @@ The modules, in the order the filter uses them:
 - `scoring`: `RenderScorer`, the default scorer, and the depth downsampling it scores against;
 - `constraints`: `ConstraintKernel` (Warp) and `violation_reference` (NumPy), `constrain`;
 - `annealing`: lambda_r's annealing, the iterations (`anneal`), the beam's choice (`beam_select`);
-- `moves`: the global moves (pair swaps, assignment exchange, leave-one/two-out);
+- `moves`: the global moves (pair swaps, assignment exchange, leave-one/two-out, assignment);
 - `filter`: `ParticleFilter`, the stages (search, joint, refine), `FilterResult`;
 - `estimator`: `ParticleFilterEstimator`, the perception plugin.
 """
