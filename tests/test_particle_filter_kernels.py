@@ -137,3 +137,19 @@ def test_an_object_the_observation_does_not_bear_out_is_infeasible(pf, case, min
     np.testing.assert_allclose(fast, ref, atol=2e-4)
     assert (ref[0] == 1.0) == (min_observed > 0)
     assert seen.violation_reference(gt[None])[0] == (1.0 if case == "void" and min_observed else 0.0)
+
+
+def test_far_depth_is_the_farthest_reading_of_each_3x3_neighbourhood_and_only_adds_visibility(pf):
+    from goalscene.perception.filter.constraints import far_depth, visible_fraction
+
+    rng = np.random.default_rng(2)
+    d = rng.uniform(0.5, 2.0, size=(7, 9)).astype(np.float32) * (rng.random((7, 9)) > 0.3)
+    pad = np.pad(d, 1, mode="edge")
+    brute = np.array([[pad[i : i + 3, j : j + 3].max() for j in range(9)] for i in range(7)])
+    np.testing.assert_array_equal(far_depth(d), brute)
+    pf, gt = pf
+    T = _random_scenes(gt, np.random.default_rng(4), P=120)[:, 0]
+    f = pf.frame
+    raw = visible_fraction(pf.priors[0], f.intrinsics, f.depth, T)
+    wide = visible_fraction(pf.priors[0], f.intrinsics, f.depth, T, far_depth(f.depth))
+    assert np.all(wide >= raw) and np.any(wide > raw)  # only ever more seen, never a new hidden

@@ -89,6 +89,7 @@ class ConstraintKernel:
             vec3([q.sdf_origin[None] for q in priors]),
             wp.array(np.array([q.sdf_pitch for q in priors], np.float32), dtype=float, device=dev),
             wp.array(np.asarray(frame.depth, np.float32), dtype=float, device=dev),
+            wp.array(far_depth(frame.depth), dtype=float, device=dev),
             *static_arrays(static, dev),
         ]
         k = frame.intrinsics
@@ -212,6 +213,7 @@ def violation_reference(
     worst = np.zeros(P)
     nrm = plane.normal
     kin = frame.intrinsics
+    far = far_depth(frame.depth)
     active = ~parked(T)
     for k, prior in enumerate(priors):
         # the expected objects are in view: the centre projects into the image
@@ -219,7 +221,7 @@ def violation_reference(
         z = np.maximum(c[:, 2], 1e-6)
         u, v = kin.fx * c[:, 0] / z + kin.cx, kin.fy * c[:, 1] / z + kin.cy
         out = (c[:, 2] <= 0) | (u < 0) | (u > kin.width) | (v < 0) | (v > kin.height)
-        bad = out | (visible_fraction(prior, kin, frame.depth, T[:, k]) < min_visible)
+        bad = out | (visible_fraction(prior, kin, frame.depth, T[:, k], far) < min_visible)
         bad |= observed_fraction(prior, kin, frame.depth, T[:, k]) < min_observed
         hull = np.einsum("pij,hj->phi", T[:, k, :3, :3], prior.hull) + T[:, k, None, :3, 3]
         sink = np.maximum(-(hull @ nrm + plane.offset).min(axis=1) - table, 0.0)
@@ -263,13 +265,29 @@ def table_tolerance(
     return float(np.clip(np.quantile(below, quantile), least, band))
 
 
-def visible_fraction(prior: ShapePrior, kin: CameraIntrinsics, depth: np.ndarray, T: np.ndarray) -> np.ndarray:
+def visible_fraction(
+    prior: ShapePrior, kin: CameraIntrinsics, depth: np.ndarray, T: np.ndarray, far: np.ndarray | None = None
+) -> np.ndarray:
     """Per pose (P,) of one object (T (P, 4, 4) T_camera_object), the fraction of its camera-facing
-    probe points on a reading that the observed `depth` (H, W) [m] does not hide (an observed
-    surface more than 1.5 cm in front of them); 0 where no probe point lands on a valid reading."""
-    counted, d, x = _probe_readings(prior, kin, depth, T)[1:]
+    probe points on a reading of `depth` (H, W) [m] that the observed surface does not hide: `far`
+    (default `depth` itself; the filter's: `far_depth`) no more than 1.5 cm in front of them; 0
+    where no probe point lands on a valid reading."""
+    counted, d, x, (u, v) = _probe_readings(prior, kin, depth, T, pixels=True)[1:]
+    if far is not None:
+        d = np.where(counted, far[np.clip(v, 0, kin.height - 1), np.clip(u, 0, kin.width - 1)], 0.0)
     seen = counted & (d > x[..., 2] - 0.015)
     return seen.sum(axis=1) / np.maximum(counted.sum(axis=1), 1)
+
+
+def far_depth(depth: np.ndarray) -> np.ndarray:
+    """The farthest reading (H, W) float32 [m] of each pixel's 3 x 3 neighbourhood of `depth`
+    (0: none). The visibility test reads it, so that a true object's visible sliver beside an
+    occluder's edge, where a probe rounds to the occluder's pixel or the sensor's edge shadow ate
+    the pixel, still counts as seen (v2's 15-20 % visible objects had 6.6-7.5 % of their probes
+    unhidden by the raw depth, below `min_visible`; 16-18 % by this)."""
+    from scipy.ndimage import maximum_filter
+
+    return maximum_filter(np.asarray(depth, np.float32), size=3, mode="nearest")
 
 
 def observed_fraction(prior: ShapePrior, kin: CameraIntrinsics, depth: np.ndarray, T: np.ndarray) -> np.ndarray:
@@ -284,9 +302,12 @@ def observed_fraction(prior: ShapePrior, kin: CameraIntrinsics, depth: np.ndarra
     return np.where(in_view.any(axis=1), borne.sum(axis=1) / np.maximum(in_view.sum(axis=1), 1), 1.0)
 
 
-def _probe_readings(prior: ShapePrior, kin: CameraIntrinsics, depth: np.ndarray, T: np.ndarray) -> tuple:
+def _probe_readings(
+    prior: ShapePrior, kin: CameraIntrinsics, depth: np.ndarray, T: np.ndarray, pixels: bool = False
+) -> tuple:
     """Of poses T (P, 4, 4) of one object: which camera-facing probe points land in the image (P, M),
-    which of those on a reading (P, M), the readings (P, M) [m] and the probes (P, M, 3) [m]."""
+    which of those on a reading (P, M), the readings (P, M) [m] and the probes (P, M, 3) [m]; with
+    `pixels`, also their pixels (u, v), each (P, M)."""
     x = np.einsum("pij,mj->pmi", T[:, :3, :3], prior.probe) + T[:, None, :3, 3]
     n = np.einsum("pij,mj->pmi", T[:, :3, :3], prior.probe_normals)
     facing = np.einsum("pmi,pmi->pm", n, x) < 0
@@ -296,7 +317,8 @@ def _probe_readings(prior: ShapePrior, kin: CameraIntrinsics, depth: np.ndarray,
     inside = (x[..., 2] > 0) & (u >= 0) & (u < kin.width) & (v >= 0) & (v < kin.height)
     d = np.where(inside, depth[np.clip(v, 0, kin.height - 1), np.clip(u, 0, kin.width - 1)], 0.0)
     in_view = facing & inside
-    return in_view, in_view & (d > 0), d, x
+    out = (in_view, in_view & (d > 0), d, x)
+    return (*out, (u, v)) if pixels else out
 
 
 def constrain(lw: np.ndarray, violation: np.ndarray, parts: Sequence | None = None) -> np.ndarray:

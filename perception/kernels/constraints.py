@@ -15,6 +15,7 @@ def out_of_sight(
     start: int,
     end: int,
     depth: wp.array2d(dtype=float),
+    far_depth: wp.array2d(dtype=float),
     fx: float,
     fy: float,
     cx: float,
@@ -26,7 +27,8 @@ def out_of_sight(
     `min_observed` of its camera-facing probe points (probe[start:end], model frame) that land in the
     image land on a depth reading at most 5 cm behind them (the sensor neither returned nothing
     there nor saw past the object), or fewer than `min_visible` of those on a reading escape hiding
-    behind the observed `depth` (more than 1.5 cm in front of them); else 0."""
+    behind the observed surface (`far_depth`, the farthest reading of each pixel's 3 x 3
+    neighbourhood, more than 1.5 cm in front of them); else 0."""
     height = depth.shape[0]
     width = depth.shape[1]
     worst = float(0.0)
@@ -52,7 +54,7 @@ def out_of_sight(
                     counted += 1
                     if d < x[2] + 0.05:
                         borne += 1
-                    if d > x[2] - 0.015:
+                    if far_depth[vi, ui] > x[2] - 0.015:
                         seen += 1
     if float(seen) / float(wp.max(counted, 1)) < min_visible or float(borne) < min_observed * float(in_view):
         worst = wp.max(worst, 1.0)
@@ -242,6 +244,7 @@ def scene_violation(
     sdf_origin: wp.array(dtype=wp.vec3),
     sdf_pitch: wp.array(dtype=float),
     depth: wp.array2d(dtype=float),
+    far_depth: wp.array2d(dtype=float),
     n_static: int,
     part_R: wp.array(dtype=wp.mat33),
     part_t: wp.array(dtype=wp.vec3),
@@ -284,6 +287,7 @@ def scene_violation(
         probe_start[a],
         probe_start[a + 1],
         depth,
+        far_depth,
         fx,
         fy,
         cx,
