@@ -11,7 +11,7 @@ import pytest
 from goalscene.cli import main
 from goalscene.domain.errors import PerceptionBudgetError
 from goalscene.domain.rotations import rotation_angle
-from goalscene.perception.filter import FilterParams, Hypothesis, ParticleFilter, ParticleFilterEstimator
+from goalscene.perception.filter import FilterParams, Hypothesis, ParticleFilter, ParticleFilterEstimator, moves
 from goalscene.perception.filter import filter as filter_module
 from goalscene.perception.filter.budget import MAX_BUDGET, Deadline, WorkMeter, work_plan
 from goalscene.perception.frames import load_meshes, write_frame
@@ -307,9 +307,9 @@ def test_a_global_move_running_when_the_deadline_passes_stops_at_its_next_device
     T = np.repeat(wrong[None], 40, axis=0)
     lw = np.full(40, best.score)
     meter = WorkMeter(None, {"swaps": 1, "exchange": 1, "replace": 1, "replace-pairs": 1}, Deadline(3.0, clock))
-    out = pf.global_moves(T, lw, best, last=True, meter=meter)  # nothing measured yet: every kind starts
+    out = moves.global_moves(pf, T, lw, best, last=True, meter=meter)  # nothing measured yet: every kind starts
     assert meter.cut == "moves" and clock.now <= 1 + 3.0 + 1  # one scoring call past the deadline at most
     assert out.score >= best.score and pf.moves_meter is None
     clock.now = 0.0
-    unbudgeted = pf.global_moves(T.copy(), lw.copy(), best, last=True)
+    unbudgeted = moves.global_moves(pf, T.copy(), lw.copy(), best, last=True)
     assert clock.now > 10 and unbudgeted.score > best.score  # without one, the moves run (and help)

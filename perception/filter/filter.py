@@ -81,11 +81,6 @@ class Candidates(NamedTuple):
     weights: np.ndarray | None
 
 
-class MoveCut(Exception):
-    """The deadline passed during a global move: raised by `ParticleFilter.score` and `icp` while
-    `global_moves` runs one kind of move under a meter, caught there (that kind's work dropped)."""
-
-
 class ParticleFilter:
     """Scene particle filter over K objects of a frame. Build once per frame, then `run`.
 
@@ -204,7 +199,7 @@ class ParticleFilter:
     def check_moves_deadline(self) -> None:
         """MoveCut if a global move is running (`moves_meter` set) and its deadline has passed."""
         if self.moves_meter is not None and self.moves_meter.out_of_time("moves"):
-            raise MoveCut
+            raise moves.MoveCut
 
     def score(self, T: np.ndarray, parts: Sequence | None = None) -> np.ndarray:
         """The constrained log-likelihoods (P,) of scenes T (P, K, 4, 4): one scorer call (first a
@@ -475,48 +470,6 @@ class ParticleFilter:
             t2 = time.perf_counter()
             stages["joint"] += t2 - t1
             if c in (0, chunks - 1) and not meter.out_of_time("moves"):
-                best = self.global_moves(T, lw, best, last=c == chunks - 1, meter=meter)
+                best = moves.global_moves(self, T, lw, best, last=c == chunks - 1, meter=meter)
             stages["moves"] += time.perf_counter() - t2
         return T, lw, best
-
-    def global_moves(
-        self, T: np.ndarray, lw: np.ndarray, best: Hypothesis, last: bool, meter: WorkMeter | None = None
-    ) -> Hypothesis:
-        """The enabled global moves on `best`, in turn: the assignment of objects to places, pair
-        swaps, then the assignment exchange,
-        leave-one-out and (`last`) leave-two-out; after the swaps and after the others, the best so
-        far takes the place of the worst of particles T, scores lw (in place). Each kind of move
-        is reported to `meter`; one predicted to end past its deadline is skipped
-        (`WorkMeter.affords`), and one still running when it passes is stopped at its next device
-        call, its work dropped (`MoveCut`)."""
-        p, K = self.params, len(self.names)
-        kinds = [
-            ("assign", p.assign and K > 2, lambda b: moves.assignment(self, b)),
-            ("swaps", p.swaps and K > 1, lambda b: moves.swaps(self, b)),
-            ("exchange", p.exchange, lambda b: moves.exchange(self, b)),
-            ("replace", p.replace and K > 1, lambda b: moves.replace(self, b)),
-            ("replace-pairs", last and p.replace and K > 1, lambda b: moves.replace(self, b, pairs=True)),
-        ]
-        for kind, enabled, move in kinds:
-            if not enabled or (meter is not None and not meter.affords(kind, "moves")):
-                continue
-            self.moves_meter = meter
-            try:
-                best = move(best)
-            except MoveCut:
-                continue
-            finally:
-                self.moves_meter = None
-            if kind in ("assign", "swaps"):
-                _put_best(T, lw, best)
-            if meter is not None:
-                meter.done(kind, best.score, "moves")
-        if p.exchange or p.replace:
-            _put_best(T, lw, best)
-        return best
-
-
-def _put_best(T: np.ndarray, lw: np.ndarray, best: Hypothesis) -> None:
-    """`best` in place of the worst particle of T (P, K, 4, 4), scores lw (P,)."""
-    i = int(np.argmin(lw))
-    T[i], lw[i] = best.poses, best.score

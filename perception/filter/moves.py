@@ -1,7 +1,8 @@
 """The filter's global moves on its best scene, each kept only where the whole-scene score
 improves: pair swaps of places (`swaps`), the assignment exchange (`exchange`), and the
 leave-one-out / leave-two-out re-search (`replace`), and the assignment of objects to places
-solved for all at once (`assignment`).
+solved for all at once (`assignment`); `global_moves` runs the enabled kinds in turn for the
+filter's joint stage, under its time budget.
 
 The moves of a kind are searched together (each step of all of them one scoring and one ICP
 call, `best_of_steps`) and tested in order (`keep_first_better`); after a kept one that shifted an
@@ -20,7 +21,13 @@ from goalscene.perception.filter.params import PARK, Hypothesis
 from goalscene.perception.icp import movable_mask
 
 if TYPE_CHECKING:
+    from goalscene.perception.filter.budget import WorkMeter
     from goalscene.perception.filter.filter import Job, ParticleFilter
+
+
+class MoveCut(Exception):
+    """The deadline passed during a global move: raised by `ParticleFilter.score` and `icp` while
+    `global_moves` runs one kind of move under a meter, caught there (that kind's work dropped)."""
 
 
 class Step(NamedTuple):
@@ -316,3 +323,45 @@ def assignment(pf: ParticleFilter, best: Hypothesis) -> Hypothesis:
     if not moved:
         return best
     return keep_first_better(pf, best, base, T[None], None)[0]
+
+
+def global_moves(
+    pf: ParticleFilter, T: np.ndarray, lw: np.ndarray, best: Hypothesis, last: bool, meter: WorkMeter | None = None
+) -> Hypothesis:
+    """The enabled global moves of filter `pf` on `best`, in turn: the assignment of objects to
+    places (opt-in), pair swaps, the assignment exchange, leave-one-out and (`last`) leave-two-out;
+    after the assignment, after the swaps and after the others, the best so far takes the place of
+    the worst of particles T, scores lw (in place). Each kind of move is reported to `meter`; one
+    predicted to end past its deadline is skipped (`WorkMeter.affords`), and one still running when
+    it passes is stopped at its next device call, its work dropped (`MoveCut`). Returns the best."""
+    p, K = pf.params, len(pf.names)
+    kinds = [
+        ("assign", p.assign and K > 2, lambda b: assignment(pf, b)),
+        ("swaps", p.swaps and K > 1, lambda b: swaps(pf, b)),
+        ("exchange", p.exchange, lambda b: exchange(pf, b)),
+        ("replace", p.replace and K > 1, lambda b: replace(pf, b)),
+        ("replace-pairs", last and p.replace and K > 1, lambda b: replace(pf, b, pairs=True)),
+    ]
+    for kind, enabled, move in kinds:
+        if not enabled or (meter is not None and not meter.affords(kind, "moves")):
+            continue
+        pf.moves_meter = meter
+        try:
+            best = move(best)
+        except MoveCut:
+            continue
+        finally:
+            pf.moves_meter = None
+        if kind in ("assign", "swaps"):
+            _put_best(T, lw, best)
+        if meter is not None:
+            meter.done(kind, best.score, "moves")
+    if p.exchange or p.replace:
+        _put_best(T, lw, best)
+    return best
+
+
+def _put_best(T: np.ndarray, lw: np.ndarray, best: Hypothesis) -> None:
+    """`best` in place of the worst particle of T (P, K, 4, 4), scores lw (P,)."""
+    i = int(np.argmin(lw))
+    T[i], lw[i] = best.poses, best.score
