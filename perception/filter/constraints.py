@@ -21,6 +21,7 @@ before them; the static parts always read them all.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -272,11 +273,10 @@ def visible_fraction(
     probe points on a reading of `depth` (H, W) [m] that the observed surface does not hide: `far`
     (default `depth` itself; the filter's: `far_depth`) no more than 1.5 cm in front of them; 0
     where no probe point lands on a valid reading."""
-    counted, d, x, (u, v) = _probe_readings(prior, kin, depth, T, pixels=True)[1:]
-    if far is not None:
-        d = np.where(counted, far[np.clip(v, 0, kin.height - 1), np.clip(u, 0, kin.width - 1)], 0.0)
-    seen = counted & (d > x[..., 2] - 0.015)
-    return seen.sum(axis=1) / np.maximum(counted.sum(axis=1), 1)
+    r = _probe_readings(prior, kin, depth, T)
+    surface = r.reading if far is None else far[r.v, r.u]
+    seen = r.on_reading & (surface > r.points[..., 2] - 0.015)
+    return seen.sum(axis=1) / np.maximum(r.on_reading.sum(axis=1), 1)
 
 
 def far_depth(depth: np.ndarray) -> np.ndarray:
@@ -297,17 +297,27 @@ def observed_fraction(prior: ShapePrior, kin: CameraIntrinsics, depth: np.ndarra
     past the table's far end) or saw past the object's surface, the object is not: put there, it
     would explain no pixel and cost little. A true object shows on most of its surface, and no
     reading lies behind it."""
-    in_view, counted, d, x = _probe_readings(prior, kin, depth, T)
-    borne = counted & (d < x[..., 2] + SEEN_PAST)
-    return np.where(in_view.any(axis=1), borne.sum(axis=1) / np.maximum(in_view.sum(axis=1), 1), 1.0)
+    r = _probe_readings(prior, kin, depth, T)
+    borne = r.on_reading & (r.reading < r.points[..., 2] + SEEN_PAST)
+    return np.where(r.in_view.any(axis=1), borne.sum(axis=1) / np.maximum(r.in_view.sum(axis=1), 1), 1.0)
 
 
-def _probe_readings(
-    prior: ShapePrior, kin: CameraIntrinsics, depth: np.ndarray, T: np.ndarray, pixels: bool = False
-) -> tuple:
-    """Of poses T (P, 4, 4) of one object: which camera-facing probe points land in the image (P, M),
-    which of those on a reading (P, M), the readings (P, M) [m] and the probes (P, M, 3) [m]; with
-    `pixels`, also their pixels (u, v), each (P, M)."""
+class _Readings(NamedTuple):
+    """Of poses (P, ...) of one object's M probe points: which are camera-facing and in the image
+    (P, M), which of those land on a reading (P, M), the reading under each (P, M) [m, 0 where
+    none or out of the image], the probes (P, M, 3) [m, camera frame] and their pixels u, v (P, M),
+    clipped into the image."""
+
+    in_view: np.ndarray
+    on_reading: np.ndarray
+    reading: np.ndarray
+    points: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+
+
+def _probe_readings(prior: ShapePrior, kin: CameraIntrinsics, depth: np.ndarray, T: np.ndarray) -> _Readings:
+    """Where the probe points of object poses T (P, 4, 4) land on the observed `depth` (H, W) [m]."""
     x = np.einsum("pij,mj->pmi", T[:, :3, :3], prior.probe) + T[:, None, :3, 3]
     n = np.einsum("pij,mj->pmi", T[:, :3, :3], prior.probe_normals)
     facing = np.einsum("pmi,pmi->pm", n, x) < 0
@@ -315,10 +325,10 @@ def _probe_readings(
     u = np.rint(kin.fx * x[..., 0] / z + kin.cx).astype(np.int64)
     v = np.rint(kin.fy * x[..., 1] / z + kin.cy).astype(np.int64)
     inside = (x[..., 2] > 0) & (u >= 0) & (u < kin.width) & (v >= 0) & (v < kin.height)
-    d = np.where(inside, depth[np.clip(v, 0, kin.height - 1), np.clip(u, 0, kin.width - 1)], 0.0)
+    u, v = np.clip(u, 0, kin.width - 1), np.clip(v, 0, kin.height - 1)
+    d = np.where(inside, depth[v, u], 0.0)
     in_view = facing & inside
-    out = (in_view, in_view & (d > 0), d, x)
-    return (*out, (u, v)) if pixels else out
+    return _Readings(in_view, in_view & (d > 0), d, x, u, v)
 
 
 def constrain(lw: np.ndarray, violation: np.ndarray, parts: Sequence | None = None) -> np.ndarray:

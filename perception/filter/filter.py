@@ -357,9 +357,9 @@ class ParticleFilter:
                     raise
                 break  # a restart cut short before it placed every object: the earlier run stands
             stages["search"] += time.perf_counter() - t1
-            run = self.joint(T, best, N - n_search, 0.3 if n_search else 0.0, trace, meter, stages)
-            if kept is None or run[2].score > kept[2].score:
-                kept = run
+            T, lw, best = self.joint(T, best, N - n_search, 0.3 if n_search else 0.0, trace, meter, stages)
+            if kept is None or best.score > kept[2].score:
+                kept = T, lw, best
         assert kept is not None
         T, lw, best = kept
         weights = normalized_weights(annealed_lambda(lw, p.ess_end) * lw)

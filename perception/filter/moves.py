@@ -290,7 +290,7 @@ def assignment(pf: ParticleFilter, best: Hypothesis) -> Hypothesis:
     for i, (cells, owner) in enumerate(zip(places, owners)):
         for j in range(K):
             T = base.copy()
-            T[[j] + ([owner] if owner >= 0 else []), 0, 3] += PARK
+            T[sorted({j, owner} - {-1}), 0, 3] += PARK  # j and the place's owner (j itself, or none) out
             empties.append(T)
             poses = pf.proposals.canonical(j, cells)
             fit = np.repeat(T[None], len(poses), axis=0)
