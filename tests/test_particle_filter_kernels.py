@@ -153,3 +153,41 @@ def test_far_depth_is_the_farthest_reading_of_each_3x3_neighbourhood_and_only_ad
     raw = visible_fraction(pf.priors[0], f.intrinsics, f.depth, T)
     wide = visible_fraction(pf.priors[0], f.intrinsics, f.depth, T, far_depth(f.depth))
     assert np.all(wide >= raw) and np.any(wide > raw)  # only ever more seen, never a new hidden
+
+
+def test_the_kernel_reads_visibility_on_the_farthest_reading_as_the_reference_does(pf):
+    """Object 0 alone (the others parked) at poses that are more visible by `far_depth` than by the
+    raw depth: with `min_visible` between the two, kernel and reference both keep the pose; just
+    above the wider one, both reject it (so the kernel reads the same neighbourhood, not the raw
+    depth)."""
+    from goalscene.perception.filter.constraints import far_depth, visible_fraction
+
+    pf, gt = pf
+    f = pf.frame
+    T = _random_scenes(gt, np.random.default_rng(8), P=400)
+    T[:, 1:, 0, 3] += PARK
+    raw = visible_fraction(pf.priors[0], f.intrinsics, f.depth, T[:, 0])
+    wide = visible_fraction(pf.priors[0], f.intrinsics, f.depth, T[:, 0], far_depth(f.depth))
+    free = ParticleFilter(
+        load_meshes(f, pf.names),
+        pf.names,
+        f,
+        np.random.default_rng(0),
+        FilterParams(particles=4, iterations=1, min_visible=0.0, min_observed=0.0),
+        scorer=lambda T: np.zeros(len(T)),
+    )
+    ok = (free.violation_reference(T) == 0) & (wide > raw + 0.02)
+    assert ok.sum() >= 3
+    i = np.flatnonzero(ok)[:3]
+    for level, feasible in ((0.5 * (raw[i] + wide[i]), True), (wide[i] + 0.01, False)):
+        for n, m in zip(i, level):
+            cut = ParticleFilter(
+                load_meshes(f, pf.names),
+                pf.names,
+                f,
+                np.random.default_rng(0),
+                FilterParams(particles=4, iterations=1, min_visible=float(m), min_observed=0.0),
+                scorer=lambda T: np.zeros(len(T)),
+            )
+            fast, ref = cut.violation(T[n : n + 1])[0], cut.violation_reference(T[n : n + 1])[0]
+            assert (fast == 0, ref == 0) == (feasible, feasible)
