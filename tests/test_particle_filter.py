@@ -211,14 +211,17 @@ def test_assignment_exchange_moves_a_misplaced_object_back_to_its_points(scene):
 
 def test_swap_moves_two_objects_back_to_each_others_places(scene):
     """Objects 0 and 1 at each other's places (orientations kept): the pair swap puts both back
-    (within 1.5 cm; ICP on the hand-made scorer), and a scene that is right stays as it is."""
+    (within 2 cm of the truth, from 5 cm or more; the hand-made scorer weighs the rotation too,
+    so a canonical pose over the other's points with the right face down may win 1.5 cm off, and
+    the ICP's 10 iterations then pull on the real points), and a scene that is right stays as it is."""
     gt, score, pf = _hand_scored(scene, 2, 200)
     swapped = gt.copy()
     swapped[0, :3, 3], swapped[1, :3, 3] = gt[1, :3, 3], gt[0, :3, 3]
+    assert min(np.linalg.norm(swapped[k, :3, 3] - gt[k, :3, 3]) for k in (0, 1)) > 0.05
     best = moves.swaps(pf, Hypothesis(swapped, score(swapped[None])[0]))
     assert best.score > float(score(swapped[None])[0])
     for k in (0, 1):
-        assert np.linalg.norm(best.poses[k, :3, 3] - gt[k, :3, 3]) < 0.015
+        assert np.linalg.norm(best.poses[k, :3, 3] - gt[k, :3, 3]) < 0.02
     right = moves.swaps(pf, Hypothesis(gt, score(gt[None])[0]))
     np.testing.assert_array_equal(right.poses, gt)
 

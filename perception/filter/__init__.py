@@ -17,11 +17,15 @@ while their diffusion anneals. Beyond the seed:
   box's; then the joint filter, which diffuses one object of every particle per iteration (so the
   change of the whole-scene score is that object's doing) and tests exchanging objects' places;
 - global moves after the joint stage's first and last chunks, each kept only where the
-  whole-scene score improves: pair swaps of places; an assignment exchange (each pair of objects
-  re-seeded over the point cluster the other explains, each object over each cluster no object
-  explains); and a leave-one-out re-search of every object by the multi-start with the others in
+  whole-scene score improves: pair swaps of places (each object posed about the other's
+  position and over the points the other explained); an assignment exchange (each pair of
+  objects re-seeded over the point cluster the other explains, each object over each cluster no
+  object explains); and a leave-one-out re-search of every object by the multi-start with the others in
   place (and, last, of every pair of neighbours in both orders: a flat box lifted onto what is
-  stacked on it cannot come down while its partner sits where it was); the moves of a kind are
+  stacked on it cannot come down while its partner sits where it was); then the misfits (objects
+  whose shown pixels the readings bear out least) taken out together, each searched by the
+  multi-start with the others in place, and every combination of their best places scored as a
+  whole scene (a cycle of objects at each other's places); the moves of a kind are
   searched together (each step of all of them one scoring and one ICP call) and tested in order,
   and after a kept one that shifted an object by more than 1 cm the rest are searched again;
 - adaptive annealing of lambda_r: each iteration's scale is the one that leaves a scheduled

@@ -33,7 +33,8 @@ MAX_BUDGET = 86400.0
 # seconds are its own, its 1 serves only before anything is measured). A plan may scale them (the
 # filter's, by its numbers of objects and pairs: `work_plan`); each kind's own measured seconds
 # replace its prior once a piece of it has run (`WorkMeter.rate`). The global moves' kinds:
-# "assign", "swaps", "exchange", "replace" (leave-one-out) and "replace-pairs" (leave-two-out).
+# "assign", "swaps", "exchange", "replace" (leave-one-out), "replace-pairs" (leave-two-out) and
+# "refit" (the misfits searched again together).
 PRIOR_UNITS = {
     "iteration": 1.0,
     "multistart": 30.0,  # one job of a multi-start (one kept partial scene's)
@@ -43,11 +44,14 @@ PRIOR_UNITS = {
     "exchange": 60.0,
     "replace": 60.0,
     "replace-pairs": 130.0,
+    "refit": 60.0,
     "refine": 6.0,
 }
 # Where a kind has not run yet, the kind whose measured rate (seconds per prior unit) stands in for
 # it: ICP and multi-start work is like a multi-start.
-LIKE = {k: "multistart" for k in ("inject", "assign", "swaps", "exchange", "replace", "replace-pairs", "refine")}
+LIKE = {
+    k: "multistart" for k in ("inject", "assign", "swaps", "exchange", "replace", "replace-pairs", "refit", "refine")
+}
 
 
 def check_budget(seconds: float | None) -> None:
@@ -78,6 +82,7 @@ def work_plan(p: FilterParams, K: int, n_search: int) -> tuple[dict[str, int], d
         "exchange": rounds if p.exchange else 0,
         "replace": rounds if p.replace and K > 1 else 0,
         "replace-pairs": 1 if p.replace and K > 1 else 0,
+        "refit": rounds if p.refit_below > 0 and K > 1 else 0,
     }
     plan = {k: n * p.restarts for k, n in plan.items()}
     plan["refine"] = 1 if p.refine_top > 0 else 0
@@ -88,6 +93,7 @@ def work_plan(p: FilterParams, K: int, n_search: int) -> tuple[dict[str, int], d
         "exchange": 33.0 * (pairs + K),
         "replace": 57.0 * K,
         "replace-pairs": 129.0 * K,
+        "refit": 60.0 * K,
     }
     return plan, priors
 

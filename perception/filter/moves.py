@@ -17,7 +17,7 @@ import numpy as np
 
 from goalscene.perception.filter.annealing import object_rows, spans
 from goalscene.perception.filter.foreground import nearest_surface, unexplained_clusters
-from goalscene.perception.filter.params import PARK, Hypothesis
+from goalscene.perception.filter.params import PARK, Hypothesis, parked
 from goalscene.perception.icp import movable_mask
 
 if TYPE_CHECKING:
@@ -134,31 +134,52 @@ def _bottom_top(pf: ParticleFilter, k: int, T: np.ndarray) -> tuple[float, float
     return float(h.min()), float(h.max())
 
 
-def _pair_swap(pf: ParticleFilter, T: np.ndarray, a: int, b: int) -> Move:
+def _pair_swap(pf: ParticleFilter, T: np.ndarray, a: int, b: int, cells: dict[int, np.ndarray]) -> Move:
     """Objects a and b exchange places: the one taking the lower place first (its partner parked),
     resting on a face on the table, then the partner at the other place, on top of the first if
-    that place was stacked."""
+    that place was stacked. Beside the orientations about the other's position, each is also
+    posed over the observed `cells` the other explained (`Proposals.canonical`, box faces down,
+    centred behind them), where a larger or smaller object's centre lies off the other's."""
     M = pf.params.particles
     (ba, _), (bb, _) = _bottom_top(pf, a, T), _bottom_top(pf, b, T)
-    # (object, its new place, that place's old bottom height), lower place first
-    moves = [(a, T[b, :3, 3].copy(), bb), (b, T[a, :3, 3].copy(), ba)]
+    # (object, its new place, that place's old bottom height, the cells there), lower place first
+    moves = [(a, T[b, :3, 3].copy(), bb, cells.get(b)), (b, T[a, :3, 3].copy(), ba, cells.get(a))]
     if ba < bb:
         moves.reverse()
-    (k0, at0, bottom0), (k1, at1, bottom1) = moves
+    (k0, at0, bottom0, cells0), (k1, at1, bottom1, cells1) = moves
+
+    def poses(k: int, at: np.ndarray, bottom: float, there: np.ndarray | None) -> np.ndarray:
+        out = pf.proposals.around(k, M, at, bottom=bottom)
+        return out if there is None else np.concatenate([out, pf.proposals.canonical(k, there)])
 
     def first(T: np.ndarray) -> Step:  # the partner parked out of view while the first takes its place
-        cand = np.repeat(T[None], M, axis=0)
+        pose = poses(k0, at0, max(bottom0, 0.0), cells0)
+        cand = np.repeat(T[None], len(pose), axis=0)
         cand[:, k1, 0, 3] += PARK
-        cand[:, k0] = pf.proposals.around(k0, M, at0, bottom=max(bottom0, 0.0))
+        cand[:, k0] = pose
         return Step(cand, k0, True)
 
     def second(T: np.ndarray) -> Step:  # the parked partner to the first's old place: on top of it if stacked
         bottom = _bottom_top(pf, k0, T)[1] if bottom1 > 0.01 else bottom1
-        cand = np.repeat(T[None], M, axis=0)
-        cand[:, k1] = pf.proposals.around(k1, M, at1, bottom=bottom)
+        pose = poses(k1, at1, bottom, cells1)
+        cand = np.repeat(T[None], len(pose), axis=0)
+        cand[:, k1] = pose
         return Step(cand, k1, True)
 
     return Move(("swap", a, b), [first, second], [a, b])
+
+
+def _explained_cells(pf: ParticleFilter, T: np.ndarray, least: int = 10) -> dict[int, np.ndarray]:
+    """The foreground cells (n, 3) each object of scene T explains (its surface the nearest within
+    1 cm), for the objects explaining `least` cells or more."""
+    fg = pf.foreground
+    d, own = nearest_surface(fg.cells, pf.priors, T, range(len(pf.priors)), 0.01)
+    out = {}
+    for k in range(len(pf.priors)):
+        mine = (own == k) & (d < 0.01)
+        if mine.sum() >= least:
+            out[k] = fg.cells[mine]
+    return out
 
 
 def swaps(pf: ParticleFilter, best: Hypothesis) -> Hypothesis:
@@ -166,7 +187,12 @@ def swaps(pf: ParticleFilter, best: Hypothesis) -> Hypothesis:
     (resting on a face: the one taking the lower place on the table, the other on top of it if
     its place was stacked), ICP both, and keep the exchange if it scores better (`try_moves`)."""
     K = len(pf.priors)
-    return try_moves(pf, best, lambda T: [_pair_swap(pf, T, a, b) for a in range(K) for b in range(a + 1, K)])
+
+    def moves(T: np.ndarray) -> list[Move]:
+        cells = _explained_cells(pf, T)
+        return [_pair_swap(pf, T, a, b, cells) for a in range(K) for b in range(a + 1, K)]
+
+    return try_moves(pf, best, moves)
 
 
 def exchange(pf: ParticleFilter, best: Hypothesis) -> Hypothesis:
@@ -217,7 +243,9 @@ def _neighbour_groups(pf: ParticleFilter, best: Hypothesis, pairs: bool) -> list
     ]
 
 
-def replace(pf: ParticleFilter, best: Hypothesis, pairs: bool = False) -> Hypothesis:
+def replace(
+    pf: ParticleFilter, best: Hypothesis, pairs: bool = False, groups: list[list[int]] | None = None
+) -> Hypothesis:
     """Leave-one-out (and, with `pairs`, leave-two-out): each object (each pair of neighbours)
     taken out and searched afresh by the multi-start (`ParticleFilter.multistarts`) over the points
     the others leave unexplained, the others in place (a pair in both orders); then joint ICP;
@@ -226,11 +254,12 @@ def replace(pf: ParticleFilter, best: Hypothesis, pairs: bool = False) -> Hypoth
     while its partner sits where it was, nor the partner move alone; and placing the upper one
     first leaves the lower one's rim to explain. All groups are searched at once from the same
     scene (batched device calls) and tested in order (`keep_first_better`); the groups after one
-    that moved an object are searched again."""
+    that moved an object are searched again. `groups` (objects in the order they are placed)
+    instead of the single objects or pairs: `refit`'s."""
     from goalscene.perception.filter.filter import Job
 
     K = len(pf.priors)
-    groups = _neighbour_groups(pf, best, pairs)
+    groups = _neighbour_groups(pf, best, pairs) if groups is None else groups
     while groups:
         base = best.poses
         Ts = []
@@ -248,6 +277,97 @@ def replace(pf: ParticleFilter, best: Hypothesis, pairs: bool = False) -> Hypoth
         best, stop = keep_first_better(pf, best, base, np.stack(Ts), None)
         groups = [] if stop is None else groups[stop + 1 :]
     return best
+
+
+AGREE = 0.01  # [m] a pixel's reading this near its rendered depth bears the rendering out (`fit_shares`)
+
+
+def fit_shares(pf: ParticleFilter, T: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Per object of scene T (K, 4, 4): how many pixels it shows on a reading (rendered, and
+    nearest, at the scorer's resolution) and the share of them whose reading lies within `AGREE`
+    of the rendered depth (0 where it shows none); None where the scorer cannot render
+    (`RenderScorer.render`). One render call of K + 2 scenes: T, the static scene alone and each
+    object alone over it."""
+    render = getattr(pf.scorer, "render", None)
+    if render is None:
+        return None
+    K = len(T)
+    scenes = np.repeat(T[None], K + 2, axis=0)
+    scenes[1, :, 0, 3] += PARK
+    for k in range(K):
+        scenes[2 + k, np.arange(K) != k, 0, 3] += PARK
+    depth = render(scenes)
+    full, static, alone = depth[0], depth[1], depth[2:]
+    obs = pf.scorer.depth
+    shown = (np.abs(alone - static) > 1e-4) & (np.abs(alone - full) < 1e-4) & (obs > 0)
+    borne = shown & (np.abs(obs - full) < AGREE)
+    n = shown.sum(axis=(1, 2))
+    return n, np.where(n > 0, borne.sum(axis=(1, 2)) / np.maximum(n, 1), 0.0)
+
+
+MAX_REFIT = 5  # the most misfits `refit` searches again together
+REFIT_PLACES = {2: 6, 3: 5, 4: 4, 5: 3}  # per number of misfits, the places kept for each (<= 1,296 scenes)
+
+
+def refit(pf: ParticleFilter, best: Hypothesis, rounds: int = 2) -> Hypothesis:
+    """The misfits placed again together: the objects whose shown pixels the readings bear out
+    less than `params.refit_below` (`fit_shares`; two or more, at most `MAX_REFIT`, the worst)
+    taken out at once, each searched by the multi-start with the others in place
+    (`ParticleFilter.multistarts`) and its best distinct places kept (`_distinct_places`); then
+    every combination of one place per misfit scored as a whole scene, the best `move_fits` ICP'd
+    and kept where the scene scores better (`keep_first_better`); then the misfits of the new
+    scene, up to `rounds` times. Objects at each other's places in a cycle (a box where a cylinder
+    is, the cylinder where a brick is, the brick where the box is) each explain their place
+    badly, and no move of one or two of them leads out; nor does placing them one by one, where
+    the largest explains more of another's unoccluded place than of its own occluded one. Scoring
+    the combinations whole weighs the occlusions they make of each other."""
+    from itertools import product
+
+    from goalscene.perception.filter.filter import Job
+
+    K, p = len(pf.priors), pf.params
+    for _ in range(rounds):
+        shares = fit_shares(pf, best.poses)
+        if shares is None:
+            return best
+        live = ~parked(best.poses[None])[0]
+        group = [int(k) for k in np.argsort(shares[1], kind="stable") if shares[1][k] < p.refit_below and live[k]]
+        group = sorted(group[:MAX_REFIT])
+        if len(group) < 2:
+            return best
+        base = best.poses.copy()
+        base[group, 0, 3] += PARK
+        held = [j for j in range(K) if j not in group]
+        found = pf.multistarts([Job(k, base, None, held) for k in group])
+        places = [_distinct_places(pf, k, c.scenes, c.scores, REFIT_PLACES[len(group)]) for k, c in zip(group, found)]
+        if not all(places):
+            return best
+        combos = list(product(*places))
+        scenes = np.repeat(base[None], len(combos), axis=0)
+        for n, combo in enumerate(combos):
+            scenes[n, group] = combo
+        sc = pf.score(scenes)
+        top = np.argsort(-sc)[: p.move_fits]
+        top = top[np.isfinite(sc[top])]
+        before = best.score
+        if len(top):
+            best = keep_first_better(pf, best, best.poses, scenes[top], None)[0]
+        if best.score <= before:
+            return best
+    return best
+
+
+def _distinct_places(pf: ParticleFilter, k: int, scenes: np.ndarray, scores: np.ndarray, n: int) -> list[np.ndarray]:
+    """Up to `n` poses (4, 4) of object k from candidate `scenes` (M, K, 4, 4), best `scores`
+    first, each farther than half its radius from those kept before it; infeasible ones never."""
+    out: list[np.ndarray] = []
+    gap = 0.5 * pf.priors[k].radius
+    for i in np.argsort(-scores):
+        if len(out) >= n or not np.isfinite(scores[i]):
+            break
+        if all(np.linalg.norm(scenes[i, k, :3, 3] - q[:3, 3]) > gap for q in out):
+            out.append(scenes[i, k])
+    return out
 
 
 def _regions(pf: ParticleFilter, T: np.ndarray) -> tuple[list[np.ndarray], list[int]]:
@@ -329,7 +449,8 @@ def global_moves(
     pf: ParticleFilter, T: np.ndarray, lw: np.ndarray, best: Hypothesis, last: bool, meter: WorkMeter | None = None
 ) -> Hypothesis:
     """The enabled global moves of filter `pf` on `best`, in turn: the assignment of objects to
-    places (opt-in), pair swaps, the assignment exchange, leave-one-out and (`last`) leave-two-out;
+    places (opt-in), pair swaps, the assignment exchange, leave-one-out, (`last`) leave-two-out and
+    the misfits searched again together (`refit`);
     after the assignment, after the swaps and after the others, the best so far takes the place of
     the worst of particles T, scores lw (in place). Each kind of move is reported to `meter`; one
     predicted to end past its deadline is skipped (`WorkMeter.affords`), and one still running when
@@ -341,6 +462,7 @@ def global_moves(
         ("exchange", p.exchange, lambda b: exchange(pf, b)),
         ("replace", p.replace and K > 1, lambda b: replace(pf, b)),
         ("replace-pairs", last and p.replace and K > 1, lambda b: replace(pf, b, pairs=True)),
+        ("refit", p.refit_below > 0 and K > 1, lambda b: refit(pf, b)),
     ]
     for kind, enabled, move in kinds:
         if not enabled or (meter is not None and not meter.affords(kind, "moves")):

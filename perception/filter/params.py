@@ -83,6 +83,9 @@ class FilterParams:
     (the assignment exchange, with the pair swaps);
     replace: test searching each object (last also each pair of neighbours) afresh with the others
     in place (the leave-one-out and leave-two-out moves);
+    refit_below: search the objects whose shown pixels the readings bear out (within 1 cm) less
+    than this share again, all of them at once, the others in place (`moves.refit`: undoes a
+    cycle of objects at each other's places; 0: off);
     beam: distinct partial scenes the per-object search keeps (each with particles / beam of the
     particles), so that a first object put in the wrong place need not doom the rest;
     restarts: the search and the joint filter run this many times from scratch (the same set-up,
@@ -130,6 +133,7 @@ class FilterParams:
     swaps: bool = True
     exchange: bool = True
     replace: bool = True
+    refit_below: float = 0.9
     beam: int = 5
     restarts: int = 1
     icp_iterations: int = 30
@@ -149,6 +153,8 @@ class FilterParams:
                 f"start_yaws, move_fits and restarts must be >= 1, got {self.start_yaws}, {self.move_fits}, "
                 f"{self.restarts}"
             )
+        if not 0 <= self.refit_below <= 1:
+            raise ValueError(f"refit_below must be in [0, 1], got {self.refit_below}")
         from goalscene.perception.filter.budget import check_budget
 
         check_budget(self.budget)

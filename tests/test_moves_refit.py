@@ -1,0 +1,94 @@
+"""The misfits searched again together (`moves.refit`): how much of each object's shown surface
+the readings bear out (`moves.fit_shares`), and a cycle of objects at each other's places put back
+by placing all of them at once, on a synthetic frame scored by the Warp CPU likelihood."""
+
+import numpy as np
+import pytest
+
+from goalscene.perception.filter import FilterParams, Hypothesis, ParticleFilter, moves
+from goalscene.perception.filter.params import PARK
+from goalscene.perception.frames import load_meshes
+from goalscene.perception.synthetic import PRIMESENSE, synthetic_frame
+
+
+def _scene(tmp_path_factory, seed: int):
+    """Three objects of a seeded synthetic frame, the filter scoring with its default likelihood."""
+    f = synthetic_frame(
+        np.random.default_rng(seed), tmp_path_factory.mktemp("refit"), n_objects=3, intrinsics=PRIMESENSE.scaled(0.5)
+    )
+    names = list(f.ground_truth)
+    gt = np.stack([f.ground_truth[n].matrix for n in names])
+    params = FilterParams(particles=40, iterations=1)
+    return gt, ParticleFilter(load_meshes(f, names), names, f, np.random.default_rng(0), params)
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    """A cylinder, a box and a cylinder (frame seed 0), where no pair swap undoes the cycle below."""
+    return _scene(tmp_path_factory, 0)
+
+
+@pytest.fixture(scope="module")
+def boxes(tmp_path_factory):
+    """A box, a cylinder and a box (frame seed 2)."""
+    return _scene(tmp_path_factory, 2)
+
+
+def test_the_truth_is_borne_out_and_a_moved_or_parked_object_is_not(scene):
+    gt, pf = scene
+    shown, share = moves.fit_shares(pf, gt)
+    assert np.all(shown > 20) and np.all(share > 0.9)
+    off = gt.copy()
+    off[0, :3, 3] += 0.04 * pf.plane.normal  # 4 cm up, floating
+    off[1, 0, 3] += PARK
+    shown2, share2 = moves.fit_shares(pf, off)
+    assert share2[0] < 0.5 and shown2[1] == 0 and share2[1] == 0.0
+    assert share2[2] > 0.9  # the third one, in place, still shows and is borne out
+
+
+def test_a_cycle_of_misplaced_objects_is_put_back(scene):
+    gt, pf = scene
+    cycle = gt.copy()
+    for k in range(3):  # object k where object k + 1 is, orientations kept
+        cycle[k, :3, 3] = gt[(k + 1) % 3, :3, 3]
+    assert min(np.linalg.norm(cycle[k, :3, 3] - gt[k, :3, 3]) for k in range(3)) > 0.05
+    before = float(pf.score(cycle[None])[0])
+    _, share = moves.fit_shares(pf, cycle)
+    assert np.all(share < pf.params.refit_below)
+    swapped = moves.swaps(pf, Hypothesis(cycle, before))  # no exchange of two leads out of it
+    assert max(np.linalg.norm(swapped.poses[k, :3, 3] - gt[k, :3, 3]) for k in range(3)) > 0.05
+    best = moves.refit(pf, Hypothesis(cycle, before))
+    assert best.score > before
+    for k in range(3):
+        assert np.linalg.norm(best.poses[k, :3, 3] - gt[k, :3, 3]) < 0.01
+
+
+def test_a_right_scene_is_left_as_it_is(scene):
+    gt, pf = scene
+    right = Hypothesis(gt, float(pf.score(gt[None])[0]))
+    assert moves.refit(pf, right) is right
+
+
+def test_refit_below_is_checked():
+    with pytest.raises(ValueError, match="refit_below"):
+        FilterParams(refit_below=1.5)
+
+
+def test_a_pair_swap_also_poses_each_object_over_the_cells_the_other_explained(boxes):
+    gt, pf = boxes
+    swapped = gt.copy()
+    swapped[0, :3, 3], swapped[1, :3, 3] = gt[1, :3, 3], gt[0, :3, 3]
+    own = moves._explained_cells(pf, gt)  # each object's cells, which the other now sits on
+    cells = {0: own[1], 1: own[0]}
+    move = moves._pair_swap(pf, swapped, 0, 1, cells)
+    step = move.steps[0](swapped)
+    k = step.k
+    # the orientations about the partner's position, then the canonical poses over its cells
+    n_canonical = len(pf.proposals.canonical(k, cells[1 - k]))
+    assert len(step.candidates) == pf.params.particles + n_canonical
+    placed = step.candidates[-n_canonical:, k, :3, 3]
+    centre = cells[1 - k].mean(axis=0)
+    assert np.all(np.linalg.norm(placed - centre, axis=1) < pf.priors[k].radius + 0.01)
+    best = moves.swaps(pf, Hypothesis(swapped, float(pf.score(swapped[None])[0])))
+    for j in (0, 1):
+        assert np.linalg.norm(best.poses[j, :3, 3] - gt[j, :3, 3]) < 0.01
