@@ -260,6 +260,24 @@ def test_start_points_are_places_on_every_object(scene):
             assert np.min(np.linalg.norm(centres - gt[j, :3, 3], axis=1)) < pf.priors[j].radius + r
 
 
+def test_the_multi_start_fits_at_as_many_places_as_the_params_say(scene):
+    """`start_places` bounds the places an object is fitted at (each gives 6 x `start_yaws`
+    canonical poses, twice that where it is stacked); the defaults: 16 half a radius apart."""
+    f, names, meshes = scene
+    assert FilterParams().start_places == 16 and FilterParams().start_radius == 0.5
+    fits = {}
+    for n in (1, 16):
+        params = FilterParams(particles=4, iterations=1, start_places=n, start_yaws=1)
+        pf = ParticleFilter(meshes, names, f, np.random.default_rng(0), params, scorer=lambda T: np.zeros(len(T)))
+        empty = pf.parked_scene()
+        fits[n] = len(pf.multistarts([Job(0, empty, 0, [])])[0].scores)  # no rough draws: the fits alone
+    assert 6 <= fits[1] <= 12 < fits[16]
+    with pytest.raises(ValueError, match="start_places"):
+        FilterParams(start_places=0)
+    with pytest.raises(ValueError, match="start_radius"):
+        FilterParams(start_radius=0.0)
+
+
 def test_canonical_poses_rest_on_the_plane_or_on_what_is_under_them(scene):
     f, names, meshes = scene
     pf = ParticleFilter(

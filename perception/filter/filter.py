@@ -222,7 +222,8 @@ class ParticleFilter:
     def multistarts(self, jobs: Sequence[Job]) -> list[Candidates]:
         """The multi-start of each `Job`: its rough draws from the proposal (preferring the points
         its placed objects leave unexplained), plus canonical poses (`Proposals.canonical`) at each
-        distinct place of those points (`start_points`), each ICP-fitted (object k only). Rough
+        distinct place of those points (`start_points`: `start_places` of them, `start_radius`
+        of the object's radius apart and wide), each ICP-fitted (object k only). Rough
         draws score alike wherever they land; only fitted poses tell a mug's place from a box's, so
         every place competes on locally fitted poses. The jobs' proposals are drawn in turn, then
         all jobs' fits are one ICP call and all candidates one scoring call (each job's draws and
@@ -234,7 +235,7 @@ class ParticleFilter:
             weights.append(w)
             cand = np.repeat(job.T[None], p.oversample * p.particles if job.n_draws is None else job.n_draws, axis=0)
             cand[:, job.k] = self.proposals.draw(job.k, len(cand), w)
-            places = start_points(self.foreground, self.priors[job.k].radius, w)
+            places = start_points(self.foreground, p.start_radius * self.priors[job.k].radius, w, p.start_places)
             poses = [self.proposals.canonical(job.k, cells) for cells in places]
             fit = np.repeat(job.T[None], sum(len(x) for x in poses), axis=0)
             if poses:

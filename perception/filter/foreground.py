@@ -138,10 +138,11 @@ def explain_away(
 
 
 def start_points(fg: Foreground, radius: float, weights: np.ndarray | None, max_starts: int = 8) -> list:
-    """Distinct places (each a set of cells (n, 3) [m], camera frame) where an object of bounding
-    `radius` [m] could sit: farthest-point samples, at least the radius apart, of the foreground
+    """Distinct places (each a set of cells (n, 3) [m], camera frame) where an object could sit:
+    up to `max_starts` farthest-point samples, at least `radius` [m] apart, of the foreground
     cells of the highest proposal `weights` (at least half the largest; None: all), each with the
-    cells within its radius (at least 5)."""
+    cells within `radius` of it (at least 5). The filter's multi-start passes a fraction of the
+    object's bounding radius (`FilterParams.start_radius`)."""
     cells = fg.cells
     if weights is not None:
         cells = cells[weights >= 0.5 * weights.max()]

@@ -99,6 +99,12 @@ class FilterParams:
     the estimate (`perception.filter.budget`; the estimator counts its set-up in it);
     start_yaws: turns about the plane normal of each box face down in the multi-start's canonical
     poses (`Proposals.canonical`; its ICP fits are most of a CPU's seconds);
+    start_places, start_radius: the multi-start fits an object at up to `start_places` places of
+    the points left to explain, `start_radius` of its radius apart, each centred on the points
+    within that distance (`foreground.start_points`): in a crowded scene a place a whole radius
+    wide takes in its neighbours' points and centres the fits between objects (8 places a radius
+    apart left v2's occluded boxes 3-4 cm off at best; 16 half a radius apart: 31 against 24 of
+    the 39 objects of its seven failing scenes < 1 cm, bench/NOTES.md);
     move_fits: candidates of a global move's step ICP-fitted before the best is chosen.
 
     The class defaults are a GPU's full budget; `for_device` gives the estimator's defaults, which
@@ -141,6 +147,8 @@ class FilterParams:
     score_batch: int = 2048
     budget: float | None = None
     start_yaws: int = 2
+    start_places: int = 16
+    start_radius: float = 0.5
     move_fits: int = 3
 
     def __post_init__(self) -> None:
@@ -148,6 +156,10 @@ class FilterParams:
             raise ValueError(f"need at least 2 particles and 1 iteration, got {self.particles}, {self.iterations}")
         if self.resolution is not None and not 0 < self.resolution <= 1:
             raise ValueError(f"resolution must be in (0, 1], got {self.resolution}")
+        if self.start_places < 1 or not self.start_radius > 0:
+            raise ValueError(
+                f"start_places must be >= 1 and start_radius > 0, got {self.start_places}, {self.start_radius}"
+            )
         if self.start_yaws < 1 or self.move_fits < 1 or self.restarts < 1:
             raise ValueError(
                 f"start_yaws, move_fits and restarts must be >= 1, got {self.start_yaws}, {self.move_fits}, "
