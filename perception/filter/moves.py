@@ -243,9 +243,7 @@ def _neighbour_groups(pf: ParticleFilter, best: Hypothesis, pairs: bool) -> list
     ]
 
 
-def replace(
-    pf: ParticleFilter, best: Hypothesis, pairs: bool = False, groups: list[list[int]] | None = None
-) -> Hypothesis:
+def replace(pf: ParticleFilter, best: Hypothesis, pairs: bool = False) -> Hypothesis:
     """Leave-one-out (and, with `pairs`, leave-two-out): each object (each pair of neighbours)
     taken out and searched afresh by the multi-start (`ParticleFilter.multistarts`) over the points
     the others leave unexplained, the others in place (a pair in both orders); then joint ICP;
@@ -254,12 +252,11 @@ def replace(
     while its partner sits where it was, nor the partner move alone; and placing the upper one
     first leaves the lower one's rim to explain. All groups are searched at once from the same
     scene (batched device calls) and tested in order (`keep_first_better`); the groups after one
-    that moved an object are searched again. `groups` (objects in the order they are placed)
-    instead of the single objects or pairs: `refit`'s."""
+    that moved an object are searched again."""
     from goalscene.perception.filter.filter import Job
 
     K = len(pf.priors)
-    groups = _neighbour_groups(pf, best, pairs) if groups is None else groups
+    groups = _neighbour_groups(pf, best, pairs)
     while groups:
         base = best.poses
         Ts = []
@@ -374,15 +371,9 @@ def _regions(pf: ParticleFilter, T: np.ndarray) -> tuple[list[np.ndarray], list[
     """The places of scene T (K, 4, 4) an object could take: the foreground cells each object
     explains (within 1 cm, 10 cells or more), then each cluster of cells no object explains; and
     per place the object whose it is (-1 for a cluster)."""
-    fg, K = pf.foreground, len(pf.priors)
-    d, own = nearest_surface(fg.cells, pf.priors, T, range(K), 0.01)
-    places, owners = [], []
-    for k in range(K):
-        mine = (own == k) & (d < 0.01)
-        if mine.sum() >= 10:
-            places.append(fg.cells[mine])
-            owners.append(k)
-    for cells in unexplained_clusters(fg, pf.priors, T, pf.params.cluster_radius):
+    explained = _explained_cells(pf, T)
+    places, owners = list(explained.values()), list(explained)
+    for cells in unexplained_clusters(pf.foreground, pf.priors, T, pf.params.cluster_radius):
         places.append(cells)
         owners.append(-1)
     return places, owners
