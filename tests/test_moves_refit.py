@@ -4,6 +4,7 @@ by placing all of them at once, on a synthetic frame scored by the Warp CPU like
 
 import numpy as np
 import pytest
+from helpers import pose_cost
 
 from goalscene.perception.filter import FilterParams, Hypothesis, ParticleFilter, moves
 from goalscene.perception.filter.params import PARK
@@ -92,3 +93,20 @@ def test_a_pair_swap_also_poses_each_object_over_the_cells_the_other_explained(b
     best = moves.swaps(pf, Hypothesis(swapped, float(pf.score(swapped[None])[0])))
     for j in (0, 1):
         assert np.linalg.norm(best.poses[j, :3, 3] - gt[j, :3, 3]) < 0.01
+
+
+def test_without_the_default_renderer_there_is_nothing_to_refit_with(scene):
+    gt, pf = scene
+    hand = ParticleFilter(
+        load_meshes(pf.frame, pf.names),
+        pf.names,
+        pf.frame,
+        np.random.default_rng(0),
+        FilterParams(particles=4, iterations=1),
+        scorer=pose_cost(gt),
+    )
+    assert moves.fit_shares(hand, gt) is None
+    wrong = gt.copy()
+    wrong[0, :3, 3] += 0.05
+    h = Hypothesis(wrong, float(hand.score(wrong[None])[0]))
+    assert moves.refit(hand, h) is h

@@ -282,20 +282,22 @@ AGREE = 0.01  # [m] a pixel's reading this near its rendered depth bears the ren
 def fit_shares(pf: ParticleFilter, T: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """Per object of scene T (K, 4, 4): how many pixels it shows on a reading (rendered, and
     nearest, at the scorer's resolution) and the share of them whose reading lies within `AGREE`
-    of the rendered depth (0 where it shows none); None where the scorer cannot render
-    (`RenderScorer.render`). One render call of K + 2 scenes: T, the static scene alone and each
-    object alone over it."""
-    render = getattr(pf.scorer, "render", None)
-    if render is None:
+    of the rendered depth (0 where it shows none); None where the scorer is not the default
+    `RenderScorer` (nothing to render with). One render call of K + 2 scenes: T, the static scene
+    alone and each object alone over it."""
+    from goalscene.perception.filter.scoring import RenderScorer
+
+    scorer = pf.scorer
+    if not isinstance(scorer, RenderScorer):
         return None
     K = len(T)
     scenes = np.repeat(T[None], K + 2, axis=0)
     scenes[1, :, 0, 3] += PARK
     for k in range(K):
         scenes[2 + k, np.arange(K) != k, 0, 3] += PARK
-    depth = render(scenes)
+    depth = scorer.render(scenes)
     full, static, alone = depth[0], depth[1], depth[2:]
-    obs = pf.scorer.depth
+    obs = scorer.depth
     shown = (np.abs(alone - static) > 1e-4) & (np.abs(alone - full) < 1e-4) & (obs > 0)
     borne = shown & (np.abs(obs - full) < AGREE)
     n = shown.sum(axis=(1, 2))
