@@ -32,7 +32,9 @@ def test_the_best_of_the_restarts_goes_on_and_one_restart_is_the_filter_as_befor
     assert len(two.trace) > len(one.trace)  # the second run's iterations are traced too
     assert two.trace[: len(one.trace)] == one.trace  # the first run is the single run itself
     assert two.score >= one.score
-    assert two.score == pytest.approx(max(two.trace))
+    # no traced iteration of either run beats the result (the trace holds each iteration's best; the
+    # global moves after the last chunk may raise the result above it, refinement being off here)
+    assert two.score >= max(two.trace) - 1e-9
     np.testing.assert_array_equal(_run(frame, 1).T_camera_objects, one.T_camera_objects)
 
 
