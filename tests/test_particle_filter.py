@@ -272,6 +272,10 @@ def test_the_multi_start_fits_at_as_many_places_as_the_params_say(scene):
         empty = pf.parked_scene()
         fits[n] = len(pf.multistarts([Job(0, empty, 0, [])])[0].scores)  # no rough draws: the fits alone
     assert 6 <= fits[1] <= 12 < fits[16]
+    # places farther apart: fewer of them fit on the same points (start_radius reaches start_points)
+    params = FilterParams(particles=4, iterations=1, start_places=16, start_yaws=1, start_radius=2.0)
+    pf = ParticleFilter(meshes, names, f, np.random.default_rng(0), params, scorer=lambda T: np.zeros(len(T)))
+    assert len(pf.multistarts([Job(0, pf.parked_scene(), 0, [])])[0].scores) < fits[16]
     with pytest.raises(ValueError, match="start_places"):
         FilterParams(start_places=0)
     with pytest.raises(ValueError, match="start_radius"):
