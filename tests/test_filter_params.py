@@ -61,11 +61,34 @@ def test_uniform_proposals_stay_within_the_frames_depth():
 
 @pytest.mark.parametrize("yaws", [1, 2, 3])
 def test_canonical_poses_per_yaw(yaws):
-    """Each box face down at `start_yaws` turns: 6 * yaws poses over low cells (none stacked)."""
+    """Each box face down at `start_yaws` turns: 6 * yaws poses over low cells (none stacked), five
+    times that with a shift (each also shifted four ways)."""
     prop = _proposals(FilterParams(start_yaws=yaws))
     T = prop.canonical(0, prop.foreground.cells)
     assert T.shape == (6 * yaws, 4, 4)
     assert prop.canonical(0, prop.foreground.cells, yaws=2).shape == (12, 4, 4)  # an explicit count wins
+    assert prop.canonical(0, prop.foreground.cells, shift=0.5).shape == (5 * 6 * yaws, 4, 4)
+
+
+@pytest.mark.parametrize("fraction", [0.25, 1.0])
+def test_shifted_poses_move_along_the_level_axes_by_the_half_extent(fraction):
+    """`Proposals.shifted`: each pose moved both ways along its two most level model axes, within
+    the plane, by the given fraction of the box's half extent along that axis; turned alike."""
+    prop = _proposals(FilterParams(start_yaws=1))
+    T = prop.canonical(0, prop.foreground.cells)
+    out = prop.shifted(0, T, fraction).reshape(6, 4, 4, 4)
+    nrm, half = prop.plane.normal, np.array([0.03, 0.02, 0.05])  # the 6 x 4 x 10 cm box
+    for pose, moved in zip(T, out):
+        assert np.allclose(moved[:, :3, :3], pose[:3, :3])  # turned alike
+        step = moved[:, :3, 3] - pose[:3, 3]
+        assert np.allclose(step @ nrm, 0.0, atol=1e-9)  # within the plane: still resting
+        assert np.allclose(step[:2], -step[2:])  # both ways
+        level = np.argsort(np.abs(pose[:3, :3].T @ nrm))[:2]  # the model axes most nearly level
+        for i, s in zip(level, step[:2]):
+            assert np.linalg.norm(s) == pytest.approx(fraction * half[i], rel=1e-6)
+            assert abs(s @ pose[:3, i]) == pytest.approx(np.linalg.norm(s), rel=1e-6)  # along that axis
+    with pytest.raises(ValueError, match="start_shift"):
+        FilterParams(start_shift=1.5)
 
 
 class _FakeFilter:

@@ -64,12 +64,14 @@ class FilterResult:
 
 class Job(NamedTuple):
     """A multi-start search of object `k` in scene `T` (K, 4, 4): `n_draws` rough draws (None:
-    oversample x particles) by the proposal weights of the `placed` objects (`explain_away`)."""
+    oversample x particles) by the proposal weights of the `placed` objects (`explain_away`);
+    `shifted`: its canonical poses also shifted (`Proposals.shifted` by `FilterParams.start_shift`)."""
 
     k: int
     T: np.ndarray
     n_draws: int | None
     placed: Sequence[int]
+    shifted: bool = False
 
 
 class Candidates(NamedTuple):
@@ -236,7 +238,8 @@ class ParticleFilter:
             cand = np.repeat(job.T[None], p.oversample * p.particles if job.n_draws is None else job.n_draws, axis=0)
             cand[:, job.k] = self.proposals.draw(job.k, len(cand), w)
             places = start_points(self.foreground, p.start_radius * self.priors[job.k].radius, w, p.start_places)
-            poses = [self.proposals.canonical(job.k, cells) for cells in places]
+            shift = p.start_shift if job.shifted else 0.0
+            poses = [self.proposals.canonical(job.k, cells, shift=shift) for cells in places]
             fit = np.repeat(job.T[None], sum(len(x) for x in poses), axis=0)
             if poses:
                 fit[:, job.k] = np.concatenate(poses)

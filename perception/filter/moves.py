@@ -319,7 +319,18 @@ def refit(pf: ParticleFilter, best: Hypothesis, rounds: int = 2) -> Hypothesis:
     is, the cylinder where a brick is, the brick where the box is) each explain their place
     badly, and no move of one or two of them leads out; nor does placing them one by one, where
     the largest explains more of another's unoccluded place than of its own occluded one. Scoring
-    the combinations whole weighs the occlusions they make of each other."""
+    the combinations whole weighs the occlusions they make of each other. The multi-starts also
+    fit shifted poses (`Proposals.shifted`): a misfit is often an occluded box that shows one end.
+    Where the misfits moved, the pair swaps (`swaps`) run again: the scene they leave can hold two
+    other objects at each other's places that exchanging only now pays for (v2-0-006: a mug and
+    the cylinder under a box)."""
+    start = best.score
+    best = _refit_rounds(pf, best, rounds)
+    return swaps(pf, best) if pf.params.swaps and best.score > start else best
+
+
+def _refit_rounds(pf: ParticleFilter, best: Hypothesis, rounds: int) -> Hypothesis:
+    """`refit`'s rounds, without the swaps after them."""
     from itertools import product
 
     from goalscene.perception.filter.filter import Job
@@ -337,7 +348,7 @@ def refit(pf: ParticleFilter, best: Hypothesis, rounds: int = 2) -> Hypothesis:
         base = best.poses.copy()
         base[group, 0, 3] += PARK
         held = [j for j in range(K) if j not in group]
-        found = pf.multistarts([Job(k, base, None, held) for k in group])
+        found = pf.multistarts([Job(k, base, None, held, shifted=True) for k in group])
         places = [_distinct_places(pf, k, c.scenes, c.scores, REFIT_PLACES[len(group)]) for k, c in zip(group, found)]
         if not all(places):
             return best

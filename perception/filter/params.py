@@ -105,6 +105,10 @@ class FilterParams:
     wide takes in its neighbours' points and centres the fits between objects (8 places a radius
     apart left v2's occluded boxes 3-4 cm off at best; 16 half a radius apart: 31 against 24 of
     the 39 objects of its seven failing scenes < 1 cm, bench/NOTES.md);
+    start_shift: the refit's multi-starts (`moves.refit`) also fit each canonical pose shifted
+    both ways along each of its two level axes by this fraction of the object's half extent there
+    (`Proposals.shifted`: a box seen only at one end lies mostly hidden, its centre far from
+    behind the points it shows; five times the fits; 0: off);
     move_fits: candidates of a global move's step ICP-fitted before the best is chosen.
 
     The class defaults are a GPU's full budget; `for_device` gives the estimator's defaults, which
@@ -149,6 +153,7 @@ class FilterParams:
     start_yaws: int = 2
     start_places: int = 16
     start_radius: float = 0.5
+    start_shift: float = 0.7
     move_fits: int = 3
 
     def __post_init__(self) -> None:
@@ -160,6 +165,8 @@ class FilterParams:
             raise ValueError(
                 f"start_places must be >= 1 and start_radius > 0, got {self.start_places}, {self.start_radius}"
             )
+        if not 0 <= self.start_shift <= 1:
+            raise ValueError(f"start_shift must be in [0, 1], got {self.start_shift}")
         if self.start_yaws < 1 or self.move_fits < 1 or self.restarts < 1:
             raise ValueError(
                 f"start_yaws, move_fits and restarts must be >= 1, got {self.start_yaws}, {self.move_fits}, "

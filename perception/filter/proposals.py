@@ -133,12 +133,13 @@ class Proposals:
             pos[rest] = pos[rest] - (h + low)[:, None] * nrm
         return _poses(R, pos)
 
-    def canonical(self, k: int, cells: np.ndarray, yaws: int | None = None) -> np.ndarray:
+    def canonical(self, k: int, cells: np.ndarray, yaws: int | None = None, shift: float = 0.0) -> np.ndarray:
         """Poses (n, 4, 4) of object k over the observed `cells` (m, 3) [m]: each box face down at
         `yaws` turns (default `params.start_yaws`) about the plane normal (a random offset), centred behind the cells' centroid
         (half the radius along the viewing ray) and resting on the plane (6 * yaws poses), plus,
         for each orientation in which the cells rise higher than the object does, one with its top
-        at the cells' top (on whatever lies under it: the upper or the lower object of a stack)."""
+        at the cells' top (on whatever lies under it: the upper or the lower object of a stack);
+        with a `shift` > 0, each of those also `shifted` by it (five times the poses)."""
         prior, nrm = self.priors[k], self.plane.normal
         yaws = self.params.start_yaws if yaws is None else int(yaws)
         c = cells.mean(axis=0)
@@ -151,7 +152,25 @@ class Proposals:
         stacked = top > extent + 0.015
         R, low = np.concatenate([R, R[stacked]]), np.concatenate([low, low[stacked]])
         base = np.concatenate([np.zeros(len(stacked)), top - extent[stacked]])
-        return _poses(R, centre - (self.plane.height(centre[None])[0] - base + low)[:, None] * nrm)
+        T = _poses(R, centre - (self.plane.height(centre[None])[0] - base + low)[:, None] * nrm)
+        return np.concatenate([T, self.shifted(k, T, shift)]) if shift > 0 else T
+
+    def shifted(self, k: int, T: np.ndarray, shift: float) -> np.ndarray:
+        """Poses (4 n, 4, 4): each pose of object k in T (n, 4, 4) moved both ways along each of
+        its two most level axes, within the plane, by `shift` of the object's half
+        extent along that axis: where the cells show only one end of the object, the rest of it
+        hidden behind a neighbour, its centre lies that far to one side."""
+        R, nrm, hull = T[:, :3, :3], self.plane.normal, self.priors[k].hull
+        level = np.argsort(np.abs(np.einsum("nji,j->ni", R, nrm)), axis=1)[:, :2]  # (n, 2) model axes
+        half = 0.5 * np.ptp(hull, axis=0)[level]  # (n, 2) [m]
+        axis = np.take_along_axis(R, level[:, None, :], axis=2).transpose(0, 2, 1)  # (n, 2, 3) camera frame
+        axis -= (axis @ nrm)[..., None] * nrm
+        axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
+        step = (shift * half)[..., None] * axis  # (n, 2, 3)
+        step = np.concatenate([step, -step], axis=1)  # (n, 4, 3)
+        out = np.repeat(T[:, None], 4, axis=1)
+        out[..., :3, 3] += step
+        return out.reshape(-1, 4, 4)
 
     def reseed(self, k: int, cells: np.ndarray, T: np.ndarray, park: Sequence[int] = ()) -> np.ndarray:
         """Scenes (M, K, 4, 4): object k of scene T (K, 4, 4) re-seeded over the observed `cells`
