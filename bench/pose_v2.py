@@ -182,6 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     print(text)
     if os.environ.get("OUT"):
         out = Path(os.environ["OUT"]) / "pose_v2.json"
+        out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps({"args": {k: str(v) for k, v in vars(args).items()}, "rows": rows, "table": text}))
     tmp.cleanup()
     return 0

@@ -110,3 +110,33 @@ def test_without_the_default_renderer_there_is_nothing_to_refit_with(scene):
     wrong[0, :3, 3] += 0.05
     h = Hypothesis(wrong, float(hand.score(wrong[None])[0]))
     assert moves.refit(hand, h) is h
+
+
+def test_the_pair_swaps_run_again_only_where_the_refit_moved_the_misfits(scene, monkeypatch):
+    """After the cycle is put back, `refit` hands its scene to `swaps` once; a right scene (nothing
+    moved) and `swaps` off never reach them."""
+    gt, pf = scene
+    calls = []
+    monkeypatch.setattr(moves, "swaps", lambda pf_, best: calls.append(best) or best)
+    cycle = gt.copy()
+    cycle[:, :3, 3] = gt[[1, 2, 0], :3, 3]
+    before = Hypothesis(cycle, float(pf.score(cycle[None])[0]))
+    best = moves.refit(pf, before)
+    assert best.score > before.score and len(calls) == 1 and calls[0] is best
+    assert moves.refit(pf, Hypothesis(gt, float(pf.score(gt[None])[0]))) and len(calls) == 1
+    monkeypatch.setattr(pf, "params", FilterParams(particles=40, iterations=1, swaps=False))
+    moves.refit(pf, before)
+    assert len(calls) == 1
+
+
+def test_the_refit_multi_starts_fit_shifted_poses_too(scene, monkeypatch):
+    """A `Job` marked `shifted` fits each canonical pose five times (`Proposals.shifted`), the
+    multi-start of the search once; start_shift 0 turns the shifted ones off."""
+    from goalscene.perception.filter.filter import Job
+
+    gt, pf = scene
+    empty = pf.parked_scene()
+    plain, shifted = (len(pf.multistarts([Job(0, empty, 0, [], shifted=s)])[0].scores) for s in (False, True))
+    assert shifted == 5 * plain > 0
+    monkeypatch.setattr(pf, "params", FilterParams(particles=40, iterations=1, start_shift=0.0))
+    assert len(pf.multistarts([Job(0, empty, 0, [], shifted=True)])[0].scores) == plain
