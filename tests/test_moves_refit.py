@@ -113,20 +113,20 @@ def test_without_the_default_renderer_there_is_nothing_to_refit_with(scene):
 
 
 def test_the_pair_swaps_run_again_only_where_the_refit_moved_the_misfits(scene, monkeypatch):
-    """After the cycle is put back, `refit` hands its scene to `swaps` once; a right scene (nothing
-    moved) and `swaps` off never reach them."""
+    """`refit` hands the scene its rounds leave to `swaps` once where it scores better than the
+    one it was given; where nothing moved, or with `swaps` off, the swaps do not run."""
     gt, pf = scene
+    start = Hypothesis(gt, -100.0)
+    better = Hypothesis(gt, -50.0)
     calls = []
     monkeypatch.setattr(moves, "swaps", lambda pf_, best: calls.append(best) or best)
-    cycle = gt.copy()
-    cycle[:, :3, 3] = gt[[1, 2, 0], :3, 3]
-    before = Hypothesis(cycle, float(pf.score(cycle[None])[0]))
-    best = moves.refit(pf, before)
-    assert best.score > before.score and len(calls) == 1 and calls[0] is best
-    assert moves.refit(pf, Hypothesis(gt, float(pf.score(gt[None])[0]))) and len(calls) == 1
+    monkeypatch.setattr(moves, "_refit_rounds", lambda pf_, best, rounds: better)
+    assert moves.refit(pf, start) is better and calls == [better]
+    monkeypatch.setattr(moves, "_refit_rounds", lambda pf_, best, rounds: best)
+    assert moves.refit(pf, start) is start and calls == [better]
+    monkeypatch.setattr(moves, "_refit_rounds", lambda pf_, best, rounds: better)
     monkeypatch.setattr(pf, "params", FilterParams(particles=40, iterations=1, swaps=False))
-    moves.refit(pf, before)
-    assert len(calls) == 1
+    assert moves.refit(pf, start) is better and calls == [better]
 
 
 def test_the_refit_multi_starts_fit_shifted_poses_too(scene, monkeypatch):
