@@ -47,8 +47,11 @@ def test_the_truth_is_borne_out_and_a_moved_or_parked_object_is_not(scene):
     assert share2[2] > 0.9  # the third one, in place, still shows and is borne out
 
 
-def test_a_cycle_of_misplaced_objects_is_put_back(scene):
+def test_a_cycle_of_misplaced_objects_is_put_back(scene, monkeypatch):
     gt, pf = scene
+    jobs = []
+    search = pf.multistarts
+    monkeypatch.setattr(pf, "multistarts", lambda js: jobs.extend(js) or search(js))
     cycle = gt.copy()
     for k in range(3):  # object k where object k + 1 is, orientations kept
         cycle[k, :3, 3] = gt[(k + 1) % 3, :3, 3]
@@ -60,6 +63,7 @@ def test_a_cycle_of_misplaced_objects_is_put_back(scene):
     assert max(np.linalg.norm(swapped.poses[k, :3, 3] - gt[k, :3, 3]) for k in range(3)) > 0.05
     best = moves.refit(pf, Hypothesis(cycle, before))
     assert best.score > before
+    assert jobs and all(job.shifted for job in jobs)  # the refit's multi-starts fit the shifted poses too
     for k in range(3):
         assert np.linalg.norm(best.poses[k, :3, 3] - gt[k, :3, 3]) < 0.01
 
