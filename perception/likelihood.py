@@ -9,7 +9,14 @@ rendered where nothing was observed therefore do not count). Two forms (`Likelih
 - "robust" (default): each pixel's terms truncated and normalised, min(((D - D')/tau_d)^2, 1) and
   min(acos(N . N')/tau_n, 1), and (1, 1) for an observed pixel that renders nothing. d1 and d2 are
   then counts of "pixel-equivalents" and lambda_1, lambda_2 weigh like with like; a pixel the
-  model cannot explain (clutter, a sensor artefact) costs at most 1 however wrong it is.
+  model cannot explain (clutter, a sensor artefact) costs at most 1 however wrong it is. A reading
+  more than tau_d in front of the rendered surface costs `occlusion` (< 1) in each term: something
+  the scene does not model stands in front there (an unmodelled object, clutter on the table).
+  Seeing past a rendered surface (a reading behind it) still costs 1. The asymmetry keeps a
+  modelled object off a distractor: with both at 1, an object fitted to most of a distractor's
+  pixels scored better than the same object at its own, heavily occluded place (v2's distractor
+  scenes; bench/NOTES.md, session 10), as every distractor pixel it explained saved a full 1 and
+  every pixel of it that the distractor hid cost a full 1.
 
 Strategy "roi" (default) casts only the pixels inside each particle's region of interest (the
 union of its objects' projected bounding spheres) and fuses render and score, so no image is
@@ -65,7 +72,9 @@ class LikelihoodParams:
     lambda_r: the scale in p = exp(-lambda_r * d); lambda_1, lambda_2: the depth and normal weights,
     lambda_1 + lambda_2 == 1; mode: "seed" or "robust" (see the module docstring); tau_depth [m]:
     the depth error at which a pixel's depth term saturates (robust); tau_normal [rad]: the normal
-    angle at which its normal term saturates (robust).
+    angle at which its normal term saturates (robust); occlusion: each term of a pixel whose
+    reading lies more than tau_depth in front of the rendered surface (robust; in [0, 1], 1: as
+    costly as one behind it, the symmetric truncation before session 10).
     """
 
     lambda_r: float = 1.0
@@ -74,6 +83,7 @@ class LikelihoodParams:
     mode: str = "robust"
     tau_depth: float = 0.02
     tau_normal: float = math.pi / 4
+    occlusion: float = 0.4
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -84,6 +94,8 @@ class LikelihoodParams:
             raise ValueError(f"lambda_r must be positive, got {self.lambda_r}")
         if not (self.tau_depth > 0 and self.tau_normal > 0):
             raise ValueError(f"tau_depth and tau_normal must be positive, got {self.tau_depth}, {self.tau_normal}")
+        if not 0 <= self.occlusion <= 1:
+            raise ValueError(f"occlusion must be in [0, 1], got {self.occlusion}")
 
     def log_weight(self, d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
         return -self.lambda_r * (self.lambda_1 * np.asarray(d1) + self.lambda_2 * np.asarray(d2))
@@ -199,7 +211,8 @@ class SceneLikelihood:
     @property
     def _score_consts(self) -> list:
         p = self.params
-        return [int(self._mode), float(1.0 / p.tau_depth), float(1.0 / p.tau_normal), self.pixel_stride]
+        inv = [float(1.0 / p.tau_depth), float(1.0 / p.tau_normal)]
+        return [int(self._mode), *inv, float(p.occlusion), self.pixel_stride]
 
     def set_observation(self, depth: np.ndarray, normals: np.ndarray | None = None) -> None:
         """Depth (H, W) [m] (0/NaN = no reading) and normals (H, W, 3) in the camera frame.

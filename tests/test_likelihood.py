@@ -24,6 +24,9 @@ def reference_likelihood(obs_d, obs_n, ren_d, ren_n, params: LikelihoodParams):
         hit = ren_d > 0
         t1 = np.where(hit, np.minimum(((D[None] - ren_d) / params.tau_depth) ** 2, 1.0), 1.0)
         t2 = np.where(hit, np.minimum(ang / params.tau_normal, 1.0), 1.0)
+        occluded = hit & (D[None] < ren_d - params.tau_depth)  # something unmodelled in front
+        t1 = np.where(occluded, params.occlusion, t1)
+        t2 = np.where(occluded, params.occlusion, t2)
     d1 = (t1 * valid).sum(axis=(1, 2))
     d2 = (t2 * valid).sum(axis=(1, 2))
     return d1, d2
@@ -157,6 +160,36 @@ def test_observation_changes_the_score(library, meshes) -> None:
     first = lik.evaluate(T_true).log_weight
     lik.set_observation(np.where(np.isfinite(obs_d), obs_d + 0.05, 0.0), obs_n)  # 5 cm farther away
     assert lik.evaluate(T_true).log_weight[0] < first[0]
+
+
+@pytest.mark.parametrize("strategy", ["roi", "raster", "naive"])
+def test_a_reading_in_front_costs_the_occlusion_one_behind_the_full_term(library, meshes, strategy) -> None:
+    """The truth against its observation moved 5 cm nearer (every object pixel occluded by
+    something unmodelled) or 5 cm farther (every one seen past): nearer costs `occlusion` in each
+    term, farther the full depth term (the normals still agree), and `occlusion` 1 is the
+    symmetric truncation."""
+    names = list(library.names)
+    rng = np.random.default_rng(11)
+    T_true = random_particles(rng, 1, len(names))
+    obs_d, obs_n = observation_of(rng, [meshes[n] for n in names], T_true, None)  # objects only
+    on = np.isfinite(obs_d) & (obs_d > 0)
+    n_obj = int(on.sum())
+    assert n_obj > 1000
+    for occlusion in (0.25, 1.0):
+        lik = SceneLikelihood(
+            library, names, INTRINSICS, 2, params=LikelihoodParams(occlusion=occlusion), strategy=strategy
+        )
+        lik.set_observation(np.where(on, obs_d - 0.05, 0.0).astype(np.float32), obs_n)
+        nearer = lik.evaluate(T_true)
+        lik.set_observation(np.where(on, obs_d + 0.05, 0.0).astype(np.float32), obs_n)
+        farther = lik.evaluate(T_true)
+        # rtol: the few edge pixels the independent render and the kernel's disagree on
+        np.testing.assert_allclose(nearer.d1[0], occlusion * n_obj, rtol=0.03)
+        np.testing.assert_allclose(nearer.d2[0], occlusion * n_obj, rtol=0.03)
+        np.testing.assert_allclose(farther.d1[0], n_obj, rtol=0.03)
+        assert farther.d2[0] < 0.2 * n_obj
+    with pytest.raises(ValueError, match="occlusion"):
+        LikelihoodParams(occlusion=1.5)
 
 
 def test_bad_inputs(library) -> None:

@@ -191,3 +191,31 @@ def test_the_kernel_reads_visibility_on_the_farthest_reading_as_the_reference_do
             )
             fast, ref = cut.violation(T[n : n + 1])[0], cut.violation_reference(T[n : n + 1])[0]
             assert (fast == 0, ref == 0) == (feasible, feasible)
+
+
+def test_the_filters_occlusion_cost_reaches_its_likelihood(pf):
+    """`FilterParams.occlusion` is the likelihood's (None: `LikelihoodParams`'s default): an object
+    pushed back behind the readings of its place is hidden by them, which costs less at the
+    default than at 1, where it costs what seeing past it does."""
+    from goalscene.perception.likelihood import LikelihoodParams
+
+    pf, gt = pf
+    f = pf.frame
+    made = {
+        o: ParticleFilter(
+            load_meshes(f, pf.names),
+            pf.names,
+            f,
+            np.random.default_rng(0),
+            FilterParams(particles=4, iterations=1, occlusion=o),
+        )
+        for o in (None, 1.0)
+    }
+    assert made[None].scorer.likelihood.params.occlusion == LikelihoodParams().occlusion < 1.0
+    assert made[1.0].scorer.likelihood.params.occlusion == 1.0
+    behind = gt.copy()
+    behind[0, :3, 3] *= 1.15
+    loss = {o: float(m.scorer(gt[None])[0] - m.scorer(behind[None])[0]) for o, m in made.items()}
+    assert 0 < loss[None] < 0.6 * loss[1.0]
+    with pytest.raises(ValueError, match="occlusion"):
+        FilterParams(occlusion=1.5)

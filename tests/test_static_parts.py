@@ -117,6 +117,8 @@ def reference_terms(obs_d, obs_n, ren_d, ren_n, params: LikelihoodParams):
     hit = ren_d > 0
     t1 = np.where(hit, np.minimum(((obs_d[None] - ren_d) / params.tau_depth) ** 2, 1.0), 1.0)
     t2 = np.where(hit, np.minimum(ang / params.tau_normal, 1.0), 1.0)
+    occluded = hit & (obs_d[None] < ren_d - params.tau_depth)  # something unmodelled in front
+    t1, t2 = np.where(occluded, params.occlusion, t1), np.where(occluded, params.occlusion, t2)
     return (t1 * valid).sum(axis=(1, 2)), (t2 * valid).sum(axis=(1, 2))
 
 
@@ -242,7 +244,7 @@ def test_the_filter_finds_the_object_inside_the_bin_with_the_static_parts(bin_sc
 def test_the_static_image_changes_the_score_of_a_pose_explaining_a_wall(bin_scene) -> None:
     """A block put where the bin's near wall is explains the wall's pixels when the wall is not
     drawn (the support behind it is), and explains nothing new when it is: only with the static
-    parts does the true pose beat it by the whole block's pixels."""
+    parts does the true pose beat it by the whole block's pixels (at the occlusion cost of each)."""
     from goalscene.perception.filter.scoring import RenderScorer
     from goalscene.perception.frames import load_meshes
 
@@ -259,7 +261,9 @@ def test_the_static_image_changes_the_score_of_a_pose_explaining_a_wall(bin_scen
     )
     with_static = RenderScorer(lib, names, frame, plane, 2, 0.5, static=static_scene)(T)
     assert with_static[0] > with_static[1]
-    assert (with_static[0] - with_static[1]) > (plain[0] - plain[1]) + 20  # pixel-equivalents
+    # pixel-equivalents: undrawn, each wall pixel the block explains saves the occlusion cost (the
+    # wall stands in front of the support), 0.4 of a pixel; drawn, it saves nothing
+    assert (with_static[0] - with_static[1]) > (plain[0] - plain[1]) + 5
     assert not np.allclose(with_static, plain)
 
 

@@ -136,7 +136,9 @@ class ParticleFilter:
             models = ModelLibrary.from_trimesh({n: meshes[n] for n in self.names})
             res = p.resolution if p.resolution is not None else 1.0 / max(1, int(round(frame.intrinsics.fx / p.focal)))
             capacity = max(p.particles, p.score_batch)
-            scorer = RenderScorer(models, self.names, frame, self.plane, capacity, res, device, static=self.static)
+            scorer = RenderScorer(
+                models, self.names, frame, self.plane, capacity, res, device, static=self.static, occlusion=p.occlusion
+            )
         self.scorer = scorer
         dev = str(scorer.likelihood.device.alias if isinstance(scorer, RenderScorer) else device)
         capacity = max(p.particles, p.score_batch)

@@ -109,7 +109,9 @@ class FilterParams:
     both ways along each of its two level axes by this fraction of the object's half extent there
     (`Proposals.shifted`: a box seen only at one end lies mostly hidden, its centre far from
     behind the points it shows; five times the fits; 0: off);
-    move_fits: candidates of a global move's step ICP-fitted before the best is chosen.
+    move_fits: candidates of a global move's step ICP-fitted before the best is chosen;
+    occlusion: the likelihood's cost of a reading in front of a hypothesis's surface, per term
+    (`LikelihoodParams.occlusion`; None: its default).
 
     The class defaults are a GPU's full budget; `for_device` gives the estimator's defaults, which
     follow the device.
@@ -155,6 +157,7 @@ class FilterParams:
     start_radius: float = 0.5
     start_shift: float = 0.7
     move_fits: int = 3
+    occlusion: float | None = None
 
     def __post_init__(self) -> None:
         if self.particles < 2 or self.iterations < 1:
@@ -174,6 +177,8 @@ class FilterParams:
             )
         if not 0 <= self.refit_below <= 1:
             raise ValueError(f"refit_below must be in [0, 1], got {self.refit_below}")
+        if self.occlusion is not None and not 0 <= self.occlusion <= 1:
+            raise ValueError(f"occlusion must be in [0, 1], got {self.occlusion}")
         from goalscene.perception.filter.budget import check_budget
 
         check_budget(self.budget)

@@ -39,7 +39,8 @@ def scaled_intrinsics(k: CameraIntrinsics, step: int, height: int, width: int) -
 
 class RenderScorer:
     """Log-likelihoods from the Warp renderer (`SceneLikelihood`) at a reduced resolution; with a
-    `static` scene (camera frame), every hypothesis is drawn over its static image."""
+    `static` scene (camera frame), every hypothesis is drawn over its static image; `occlusion`:
+    the likelihood's (`LikelihoodParams.occlusion`; None: its default)."""
 
     def __init__(
         self,
@@ -52,8 +53,9 @@ class RenderScorer:
         device: str = "cpu",
         *,
         static: StaticScene | None = None,
+        occlusion: float | None = None,
     ) -> None:
-        from goalscene.perception.likelihood import SceneLikelihood
+        from goalscene.perception.likelihood import LikelihoodParams, SceneLikelihood
 
         depth, f = downsample_depth(frame.depth, resolution)
         step = int(round(1 / f))
@@ -70,6 +72,7 @@ class RenderScorer:
             T_camera_support=plane.T_camera_support.matrix,
             static=static,
             strategy=strategy,
+            params=LikelihoodParams() if occlusion is None else LikelihoodParams(occlusion=occlusion),
         )
         self.likelihood.set_observation(depth, self._normals(depth))
         self.max_particles = max_particles

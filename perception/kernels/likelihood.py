@@ -24,12 +24,15 @@ MODE_ROBUST = wp.constant(1)
 
 
 @wp.func
-def pixel_terms(D: float, N: wp.vec3, hit: wp.vec4, mode: int, inv_tau_d: float, inv_tau_n: float) -> wp.vec2:
+def pixel_terms(
+    D: float, N: wp.vec3, hit: wp.vec4, mode: int, inv_tau_d: float, inv_tau_n: float, occlusion: float
+) -> wp.vec2:
     """The (depth, normal) terms of one observed pixel (D > 0) against one rendered pixel `hit`.
 
     seed: ((D - D')^2 [m^2], acos(N . N') [rad]), with D' = 0 and N' = 0 where nothing is rendered.
     robust: (min(((D - D')/tau_d)^2, 1), min(acos(N . N')/tau_n, 1)), and (1, 1) where nothing is
-    rendered; dimensionless, each in [0, 1].
+    rendered; (occlusion, occlusion) where the reading lies more than tau_d in front of the
+    rendered surface (something unmodelled in front of it); dimensionless, each in [0, 1].
     """
     Nr = wp.vec3(hit[1], hit[2], hit[3])
     c = wp.clamp(wp.dot(N, Nr), -1.0, 1.0)
@@ -39,6 +42,8 @@ def pixel_terms(D: float, N: wp.vec3, hit: wp.vec4, mode: int, inv_tau_d: float,
     if hit[0] <= 0.0:
         return wp.vec2(1.0, 1.0)
     e = (D - hit[0]) * inv_tau_d
+    if e < -1.0:
+        return wp.vec2(occlusion, occlusion)
     return wp.vec2(wp.min(e * e, 1.0), wp.min(wp.acos(c) * inv_tau_n, 1.0))
 
 
@@ -58,6 +63,7 @@ def background_terms(
     mode: int,
     inv_tau_d: float,
     inv_tau_n: float,
+    occlusion: float,
     stride: int,
     terms: wp.array2d(dtype=wp.vec2),
 ):
@@ -74,7 +80,7 @@ def background_terms(
     h = wp.vec4(0.0, 0.0, 0.0, 0.0)
     if s[0] < NO_HIT:
         h = s
-    terms[v, u] = pixel_terms(D, obs_normals[v, u], h, mode, inv_tau_d, inv_tau_n)
+    terms[v, u] = pixel_terms(D, obs_normals[v, u], h, mode, inv_tau_d, inv_tau_n, occlusion)
 
 
 @wp.kernel
@@ -99,6 +105,7 @@ def score_roi(
     mode: int,
     inv_tau_d: float,
     inv_tau_n: float,
+    occlusion: float,
     stride: int,
     threads: int,
     acc: wp.array2d(dtype=wp.float64),
@@ -137,7 +144,7 @@ def score_roi(
                 static_img,
                 has_static,
             )
-            e = pixel_terms(D, obs_normals[v, u], h, mode, inv_tau_d, inv_tau_n)
+            e = pixel_terms(D, obs_normals[v, u], h, mode, inv_tau_d, inv_tau_n, occlusion)
             b = background[v, u]
             s1 += wp.float64(e[0]) - wp.float64(b[0])
             s2 += wp.float64(e[1]) - wp.float64(b[1])
@@ -165,6 +172,7 @@ def score_naive(
     mode: int,
     inv_tau_d: float,
     inv_tau_n: float,
+    occlusion: float,
     stride: int,
     acc: wp.array2d(dtype=wp.float64),
 ):
@@ -180,7 +188,7 @@ def score_naive(
     )
     D = obs_depth[v, u]
     if D > 0.0:
-        e = pixel_terms(D, obs_normals[v, u], h, mode, inv_tau_d, inv_tau_n)
+        e = pixel_terms(D, obs_normals[v, u], h, mode, inv_tau_d, inv_tau_n, occlusion)
         wp.atomic_add(acc, p, 0, wp.float64(e[0]))
         wp.atomic_add(acc, p, 1, wp.float64(e[1]))
 
@@ -291,6 +299,7 @@ def score_zbuffer(
     mode: int,
     inv_tau_d: float,
     inv_tau_n: float,
+    occlusion: float,
     stride: int,
     threads: int,
     zbuf: wp.array2d(dtype=wp.uint64),
@@ -334,7 +343,7 @@ def score_zbuffer(
                 h = wp.vec4(0.0, 0.0, 0.0, 0.0)
                 if best < NO_HIT:
                     h = wp.vec4(best, nrm[0], nrm[1], nrm[2])
-                e = pixel_terms(D, obs_normals[v, u], h, mode, inv_tau_d, inv_tau_n)
+                e = pixel_terms(D, obs_normals[v, u], h, mode, inv_tau_d, inv_tau_n, occlusion)
                 b = background[v, u]
                 s1 += wp.float64(e[0]) - wp.float64(b[0])
                 s2 += wp.float64(e[1]) - wp.float64(b[1])
