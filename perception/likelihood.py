@@ -83,7 +83,7 @@ class LikelihoodParams:
     mode: str = "robust"
     tau_depth: float = 0.02
     tau_normal: float = math.pi / 4
-    occlusion: float = 0.4
+    occlusion: float = 0.25
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:

@@ -262,7 +262,7 @@ def test_the_static_image_changes_the_score_of_a_pose_explaining_a_wall(bin_scen
     with_static = RenderScorer(lib, names, frame, plane, 2, 0.5, static=static_scene)(T)
     assert with_static[0] > with_static[1]
     # pixel-equivalents: undrawn, each wall pixel the block explains saves the occlusion cost (the
-    # wall stands in front of the support), 0.4 of a pixel; drawn, it saves nothing
+    # wall stands in front of the support), 0.25 of a pixel; drawn, it saves nothing
     assert (with_static[0] - with_static[1]) > (plain[0] - plain[1]) + 5
     assert not np.allclose(with_static, plain)
 
