@@ -211,8 +211,7 @@ class SceneLikelihood:
     @property
     def _score_consts(self) -> list:
         p = self.params
-        inv = [float(1.0 / p.tau_depth), float(1.0 / p.tau_normal)]
-        return [int(self._mode), *inv, float(p.occlusion), self.pixel_stride]
+        return [int(self._mode), 1.0 / p.tau_depth, 1.0 / p.tau_normal, float(p.occlusion), self.pixel_stride]
 
     def set_observation(self, depth: np.ndarray, normals: np.ndarray | None = None) -> None:
         """Depth (H, W) [m] (0/NaN = no reading) and normals (H, W, 3) in the camera frame.

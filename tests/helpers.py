@@ -158,3 +158,25 @@ def pose_cost(target: np.ndarray, rotation_scale: float = 0.2, weight: float = 1
         return -weight * np.sum((dt / 0.01) ** 2 + (dr / rotation_scale) ** 2, axis=1)
 
     return score
+
+
+def reference_likelihood(obs_d, obs_n, ren_d, ren_n, params):
+    """d1, d2 (P,) in NumPy, float64, straight from the definitions in perception.likelihood, of an
+    observation (H, W), (H, W, 3) (0 or NaN: no reading) against renders (P, H, W), (P, H, W, 3)
+    (0: nothing rendered) with `params` (a `LikelihoodParams`): the slow reference of its kernels."""
+    D = np.where(np.isfinite(obs_d) & (obs_d > 0), obs_d, 0.0)
+    valid = D > 0
+    ang = np.arccos(np.clip(np.einsum("...i,...i", obs_n[None], ren_n), -1.0, 1.0))
+    if params.mode == "seed":
+        t1 = (D[None] - ren_d) ** 2
+        t2 = ang
+    else:
+        hit = ren_d > 0
+        t1 = np.where(hit, np.minimum(((D[None] - ren_d) / params.tau_depth) ** 2, 1.0), 1.0)
+        t2 = np.where(hit, np.minimum(ang / params.tau_normal, 1.0), 1.0)
+        occluded = hit & (D[None] < ren_d - params.tau_depth)  # something unmodelled in front
+        t1 = np.where(occluded, params.occlusion, t1)
+        t2 = np.where(occluded, params.occlusion, t2)
+    d1 = (t1 * valid).sum(axis=(1, 2))
+    d2 = (t2 * valid).sum(axis=(1, 2))
+    return d1, d2

@@ -5,31 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import warp as wp
-from helpers import INTRINSICS, random_particles, reference_render, render_models, support_frame
+from helpers import (
+    INTRINSICS,
+    random_particles,
+    reference_likelihood,
+    reference_render,
+    render_models,
+    support_frame,
+)
 
 from goalscene.domain.errors import ObservationError, UnknownChoiceError
 from goalscene.perception.likelihood import LikelihoodParams, SceneLikelihood
 from goalscene.perception.models import ModelLibrary
-
-
-def reference_likelihood(obs_d, obs_n, ren_d, ren_n, params: LikelihoodParams):
-    """d1, d2 (P,) in NumPy, float64, straight from the definitions in perception.likelihood."""
-    D = np.where(np.isfinite(obs_d) & (obs_d > 0), obs_d, 0.0)
-    valid = D > 0
-    ang = np.arccos(np.clip(np.einsum("...i,...i", obs_n[None], ren_n), -1.0, 1.0))
-    if params.mode == "seed":
-        t1 = (D[None] - ren_d) ** 2
-        t2 = ang
-    else:
-        hit = ren_d > 0
-        t1 = np.where(hit, np.minimum(((D[None] - ren_d) / params.tau_depth) ** 2, 1.0), 1.0)
-        t2 = np.where(hit, np.minimum(ang / params.tau_normal, 1.0), 1.0)
-        occluded = hit & (D[None] < ren_d - params.tau_depth)  # something unmodelled in front
-        t1 = np.where(occluded, params.occlusion, t1)
-        t2 = np.where(occluded, params.occlusion, t2)
-    d1 = (t1 * valid).sum(axis=(1, 2))
-    d2 = (t2 * valid).sum(axis=(1, 2))
-    return d1, d2
 
 
 def observation_of(rng, meshes, T_true, T_support):

@@ -8,7 +8,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
-from helpers import INTRINSICS, random_particles, reference_render, render_models, support_frame
+from helpers import (
+    INTRINSICS,
+    random_particles,
+    reference_likelihood,
+    reference_render,
+    render_models,
+    support_frame,
+)
 
 from goalscene.domain.errors import ObservationError
 from goalscene.domain.types import CameraIntrinsics, Geometry, ObjectRole, Pose, Scene, SceneObject, ShapeKind
@@ -110,18 +117,6 @@ def compose(ren_d, ren_n, static_img):
     return np.where(use_s, s_d[None], ren_d), np.where(use_s[..., None], s_n[None], ren_n)
 
 
-def reference_terms(obs_d, obs_n, ren_d, ren_n, params: LikelihoodParams):
-    """Robust d1, d2 (P,) in NumPy from the definitions in perception.likelihood."""
-    valid = obs_d > 0
-    ang = np.arccos(np.clip(np.einsum("...i,...i", obs_n[None], ren_n), -1.0, 1.0))
-    hit = ren_d > 0
-    t1 = np.where(hit, np.minimum(((obs_d[None] - ren_d) / params.tau_depth) ** 2, 1.0), 1.0)
-    t2 = np.where(hit, np.minimum(ang / params.tau_normal, 1.0), 1.0)
-    occluded = hit & (obs_d[None] < ren_d - params.tau_depth)  # something unmodelled in front
-    t1, t2 = np.where(occluded, params.occlusion, t1), np.where(occluded, params.occlusion, t2)
-    return (t1 * valid).sum(axis=(1, 2)), (t2 * valid).sum(axis=(1, 2))
-
-
 @pytest.mark.parametrize("strategy", ["roi", "raster", "naive"])
 def test_likelihood_over_the_static_image_matches_numpy(strategy) -> None:
     rng = np.random.default_rng(21)
@@ -146,7 +141,7 @@ def test_likelihood_over_the_static_image_matches_numpy(strategy) -> None:
     )
     lik.set_observation(obs_d, obs_n)
     got = lik.evaluate(T)
-    ref_d1, ref_d2 = reference_terms(
+    ref_d1, ref_d2 = reference_likelihood(
         obs_d, obs_n, *compose(*reference_render(ms, T, INTRINSICS, None), static_img), params
     )
     # depth terms agree to rounding; a pixel on an edge may take the other face's normal (<= 1 each)
