@@ -219,3 +219,41 @@ def test_the_filters_occlusion_cost_reaches_its_likelihood(pf):
     assert 0 < loss[None] < 0.6 * loss[1.0]
     with pytest.raises(ValueError, match="occlusion"):
         FilterParams(occlusion=1.5)
+
+
+def test_the_search_scores_with_its_own_occlusion_cost_and_the_rest_with_the_filters(pf):
+    """`FilterParams.search_occlusion`: the per-object search scores with a second likelihood of
+    that occlusion cost; the joint stage, the moves and the refinement, and so the result, score
+    with the filter's. The same value (or None) builds one likelihood."""
+    pf, gt = pf
+    f = pf.frame
+    m = ParticleFilter(
+        load_meshes(f, pf.names),
+        pf.names,
+        f,
+        np.random.default_rng(0),
+        FilterParams(particles=8, iterations=4, occlusion=0.25, search_occlusion=1.0, refine_top=1),
+    )
+    assert m.search_scorer is not m.scorer
+    assert (m.search_scorer.likelihood.params.occlusion, m.scorer.likelihood.params.occlusion) == (1.0, 0.25)
+    behind = gt.copy()
+    behind[0, :3, 3] *= 1.15
+    assert m.search_scorer(behind[None])[0] < m.scorer(behind[None])[0]  # what the two costs tell apart
+    seen = {}
+    search, joint = m.search, m.joint
+    m.search = lambda *a: seen.setdefault("search", m.scoring) and search(*a)
+    m.joint = lambda *a: seen.setdefault("joint", m.scoring) and joint(*a)
+    res = m.run()
+    assert seen == {"search": m.search_scorer, "joint": m.scorer} and m.scoring is m.scorer
+    assert res.score == pytest.approx(float(m.score(res.T_camera_objects[None])[0]))
+    for same in (0.25, None):
+        one = ParticleFilter(
+            load_meshes(f, pf.names),
+            pf.names,
+            f,
+            np.random.default_rng(0),
+            FilterParams(particles=4, iterations=1, occlusion=0.25, search_occlusion=same),
+        )
+        assert one.search_scorer is one.scorer
+    with pytest.raises(ValueError, match="search_occlusion"):
+        FilterParams(search_occlusion=-0.1)
