@@ -16,10 +16,6 @@ while their diffusion anneals. Beyond the seed:
   rough draws score alike wherever they land and only fitted poses tell a mug's place from a
   box's; then the joint filter, which diffuses one object of every particle per iteration (so the
   change of the whole-scene score is that object's doing) and tests exchanging objects' places;
-  the search scores with the symmetric likelihood (a reading in front of a hypothesis costs what
-  one behind it does: `search_occlusion`), everything after it with the filter's occlusion cost,
-  under which a hypothesis hidden behind readings is cheap: the search climbs a steeper landscape,
-  and the final choice still leaves an unmodelled distractor unexplained;
 - global moves after the joint stage's first and last chunks, each kept only where the
   whole-scene score improves: pair swaps of places (each object posed about the other's
   position and over the points the other explained); an assignment exchange (each pair of

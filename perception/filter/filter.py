@@ -44,9 +44,7 @@ from goalscene.perception.support import SupportPlane, fit_support_plane
 
 @dataclass(frozen=True, eq=False)
 class FilterResult:
-    """The best scene (K, 4, 4) T_camera_object, its log-likelihood, the particle set and trace
-    (the best score after each step; the per-object search's on its own likelihood,
-    `FilterParams.search_occlusion`);
+    """The best scene (K, 4, 4) T_camera_object, its log-likelihood, the particle set and trace;
     `seconds` of the run and, per stage ("setup": the filter's construction, "search": the
     per-object beam search, "joint": the joint filter's iterations, "moves": the global moves,
     "refine": the final ICP), its seconds in `stages`; `cut`: the first stage the time budget cut
@@ -93,9 +91,7 @@ class ParticleFilter:
     fitted to the frame's depth with `rng`); params: default `FilterParams()`; static: the known
     static parts (table, shelf, bin) in the world frame (needs the frame's T_world_camera): drawn
     into every hypothesis's render with the support bounded by its observed extent, and their
-    points taken out of the foreground (`perception.static_scene`; None: the support plane alone).
-    With the default scorer, `search_scorer` is the per-object search's (`search_occlusion`; the
-    same object where the two costs agree) and `scoring` the one `score` calls now."""
+    points taken out of the foreground (`perception.static_scene`; None: the support plane alone)."""
 
     def __init__(
         self,
@@ -134,7 +130,6 @@ class ParticleFilter:
         )
         far = float(np.quantile(frame.depth[frame.depth > 0], 0.99)) + r_max  # no proposal behind every reading
         self.proposals = Proposals(p, self.priors, self.plane, frame.intrinsics, self.foreground, rng, far)
-        search_scorer = None
         if scorer is None:
             from goalscene.perception.models import ModelLibrary
 
@@ -144,21 +139,7 @@ class ParticleFilter:
             scorer = RenderScorer(
                 models, self.names, frame, self.plane, capacity, res, device, static=self.static, occlusion=p.occlusion
             )
-            if p.search_occlusion is not None and p.search_occlusion != scorer.likelihood.params.occlusion:
-                search_scorer = RenderScorer(
-                    models,
-                    self.names,
-                    frame,
-                    self.plane,
-                    capacity,
-                    res,
-                    device,
-                    static=self.static,
-                    occlusion=p.search_occlusion,
-                )
         self.scorer = scorer
-        self.search_scorer = search_scorer if search_scorer is not None else scorer
-        self.scoring = scorer  # the one `score` calls: `search_scorer` while the per-object search runs
         dev = str(scorer.likelihood.device.alias if isinstance(scorer, RenderScorer) else device)
         capacity = max(p.particles, p.score_batch)
         self.table_tolerance = table_tolerance(frame, self.plane, p.penetration)
@@ -228,7 +209,7 @@ class ParticleFilter:
         """The constrained log-likelihoods (P,) of scenes T (P, K, 4, 4): one scorer call (first a
         MoveCut where a global move's deadline has passed: `check_moves_deadline`)."""
         self.check_moves_deadline()
-        return self.constrained(T, self.scoring(T), parts)
+        return self.constrained(T, self.scorer(T), parts)
 
     def icp(self, T: np.ndarray, iterations: int | None = None, movable=None) -> np.ndarray:
         """Multi-object point-to-plane ICP (`perception.icp.SceneICP`) of scenes T (B, K, 4, 4) or
@@ -374,7 +355,6 @@ class ParticleFilter:
             t1 = time.perf_counter()
             try:
                 if n_search:
-                    self.scoring = self.search_scorer
                     T, _, best = self.search(n_search, trace, meter)
                 else:
                     T, best = self.initial_particles(), Hypothesis(self.parked_scene(), -np.inf)
@@ -382,10 +362,6 @@ class ParticleFilter:
                 if kept is None:
                     raise
                 break  # a restart cut short before it placed every object: the earlier run stands
-            finally:
-                self.scoring = self.scorer
-            if self.search_scorer is not self.scorer and np.isfinite(best.score):
-                best = Hypothesis(best.poses, float(self.score(best.poses[None])[0]))  # on the final scale
             stages["search"] += time.perf_counter() - t1
             T, lw, best = self.joint(T, best, N - n_search, 0.3 if n_search else 0.0, trace, meter, stages)
             if kept is None or best.score > kept[2].score:

@@ -111,12 +111,7 @@ class FilterParams:
     behind the points it shows; five times the fits; 0: off);
     move_fits: candidates of a global move's step ICP-fitted before the best is chosen;
     occlusion: the likelihood's cost of a reading in front of a hypothesis's surface, per term
-    (`LikelihoodParams.occlusion`; None: its default);
-    search_occlusion: that cost while the per-object search runs (a second likelihood; None: the
-    same as `occlusion`). At the default 1 the search scores a reading in front of a surface as one
-    behind it, so an object pushed behind readings stays costly while objects are being placed;
-    the joint stage, the moves and the refinement then choose with `occlusion` (bench/NOTES.md,
-    session 11).
+    (`LikelihoodParams.occlusion`; None: its default).
 
     The class defaults are a GPU's full budget; `for_device` gives the estimator's defaults, which
     follow the device.
@@ -163,7 +158,6 @@ class FilterParams:
     start_shift: float = 0.7
     move_fits: int = 3
     occlusion: float | None = None
-    search_occlusion: float | None = 1.0
 
     def __post_init__(self) -> None:
         if self.particles < 2 or self.iterations < 1:
@@ -183,10 +177,8 @@ class FilterParams:
             )
         if not 0 <= self.refit_below <= 1:
             raise ValueError(f"refit_below must be in [0, 1], got {self.refit_below}")
-        for name in ("occlusion", "search_occlusion"):
-            value = getattr(self, name)
-            if value is not None and not 0 <= value <= 1:
-                raise ValueError(f"{name} must be in [0, 1], got {value}")
+        if self.occlusion is not None and not 0 <= self.occlusion <= 1:
+            raise ValueError(f"occlusion must be in [0, 1], got {self.occlusion}")
         from goalscene.perception.filter.budget import check_budget
 
         check_budget(self.budget)
