@@ -55,7 +55,9 @@ class FilterParams:
     cluster_radius: foreground cells this near [m] are connected (one cluster);
     min_object_height: a cluster of points above the plane lower than this [m] is not an object;
     min_visible: the least share of an object's camera-facing surface not hidden behind the
-    observed depth (the expected objects are in view: none may hide wholly behind another);
+    observed depth (0, the default: no such bound, since real objects do hide wholly behind
+    distractors or in a sensor's shadow, and a bound rejects their true poses: at 0.1, four of
+    v2's 83; bench/NOTES.md, session 11; the expected objects must still be in view);
     min_observed: the least share of an object's camera-facing surface in the image that the
     observation bears out, a reading there at most 5 cm behind it (no object is put where the
     sensor returned nothing, e.g. beyond its range, or where it saw past the object: there it would
@@ -133,7 +135,7 @@ class FilterParams:
     foreground_height: float = 0.008
     cluster_radius: float = 0.012
     min_object_height: float = 0.025
-    min_visible: float = 0.1
+    min_visible: float = 0.0
     min_observed: float = 0.2
     penetration: float = 0.01
     constraints: bool = True
