@@ -32,9 +32,10 @@ while their diffusion anneals. Beyond the seed:
   effective sample size (from half the particles down to a tenth), so the filter is independent of
   the likelihood's absolute scale (resolution, pixel counts);
 - physical constraints: a hypothesis whose object sinks into the table, or into another object,
-  beyond a tolerance, or whose object is out of view, wholly hidden behind the observed surface or
-  not borne out by it (put where the sensor returned nothing or saw past it: `min_observed`),
-  gets zero weight (exact convex-hull heights; voxel signed-distance grids; probe points);
+  beyond a tolerance, or whose object is out of view or not borne out by the observed surface
+  (put where the sensor returned nothing or saw past it: `min_observed`), gets zero weight (exact
+  convex-hull heights; voxel signed-distance grids; probe points); hiding wholly behind the
+  observed surface is allowed by default (`min_visible` 0: a real object can be);
 - objects not placed yet, or taken out to be searched again, are parked out of view (`PARK`):
   they render nothing and no constraint applies to them;
 - local refinement of the best hypotheses by multi-object point-to-plane ICP, batched over scenes

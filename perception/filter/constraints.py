@@ -1,6 +1,7 @@
 """The filter's physical constraints: a hypothesis whose object sinks into the table, into a known
 static part (table, shelf, bin: `shapes.StaticSolids`) or into another object beyond a tolerance,
-or whose object is out of view or wholly hidden behind the observed surface, is infeasible.
+or whose object is out of view (or, with `min_visible` > 0, hidden behind the observed surface), is
+infeasible.
 `ConstraintKernel` (Warp, one launch per batch) is the one the filter uses; `violation_reference`
 (NumPy) is the definition it is tested against; `constrain` turns violations into scores.
 
