@@ -219,3 +219,36 @@ def test_the_filters_occlusion_cost_reaches_its_likelihood(pf):
     assert 0 < loss[None] < 0.6 * loss[1.0]
     with pytest.raises(ValueError, match="occlusion"):
         FilterParams(occlusion=1.5)
+
+
+def test_by_default_an_object_wholly_hidden_behind_the_readings_is_feasible(pf):
+    """Issue 16 §5: a true object can hide wholly behind something unmodelled (a distractor, a
+    sensor's shadow). With the readings over object 0's place moved 10 cm nearer, its true pose
+    is feasible at the default `min_visible` (0) and rejected by a bound of 0.1, kernel and
+    reference alike."""
+    from dataclasses import replace
+
+    from scipy.ndimage import binary_dilation
+
+    from goalscene.perception.filter.constraints import _probe_readings
+
+    pf, gt = pf
+    f = pf.frame
+    r = _probe_readings(pf.priors[0], f.intrinsics, f.depth, gt[None, 0])
+    place = np.zeros(f.depth.shape, bool)
+    place[r.v[0][r.in_view[0]], r.u[0][r.in_view[0]]] = True
+    place = binary_dilation(place, iterations=2) & (f.depth > 0)
+    hidden = replace(f, depth=np.where(place, f.depth - 0.1, f.depth).astype(f.depth.dtype))
+    for min_visible, feasible in ((None, True), (0.1, False)):
+        extra = {} if min_visible is None else {"min_visible": min_visible}
+        cut = ParticleFilter(
+            load_meshes(hidden, pf.names),
+            pf.names,
+            hidden,
+            np.random.default_rng(0),
+            FilterParams(particles=4, iterations=1, **extra),
+            scorer=lambda T: np.zeros(len(T)),
+            plane=pf.plane,
+        )
+        assert (cut.violation(gt[None])[0] == 0) == feasible
+        assert (cut.violation_reference(gt[None])[0] == 0) == feasible
