@@ -35,6 +35,13 @@ def boxes(tmp_path_factory):
     return _scene(tmp_path_factory, 2)
 
 
+@pytest.fixture(scope="module")
+def occupied(tmp_path_factory):
+    """Two boxes and a cylinder (frame seed 3), the cylinder at the first box's pose borne out
+    (it explains that box's shown surface as well as the box does)."""
+    return _scene(tmp_path_factory, 3)
+
+
 def test_the_truth_is_borne_out_and_a_moved_or_parked_object_is_not(scene):
     gt, pf = scene
     shown, share = moves.fit_shares(pf, gt)
@@ -144,3 +151,57 @@ def test_the_refit_multi_starts_fit_shifted_poses_too(scene, monkeypatch):
     assert shifted == 5 * plain > 0
     monkeypatch.setattr(pf, "params", FilterParams(particles=40, iterations=1, start_shift=0.0))
     assert len(pf.multistarts([Job(0, empty, 0, [], shifted=True)])[0].scores) == plain
+
+
+def test_an_object_borne_out_at_a_misfits_place_is_found_as_its_occupant(occupied):
+    """A cycle whose third object explains the place it took well (the cylinder at the first
+    box's place, share >= refit_below) is no misfit: the misfits searched with it held cannot take
+    that place back. `_occupants` finds it (the first box, searched alone, fits best where the
+    cylinder sits); the true scene has none. The refit then puts the cycle back."""
+    gt, pf = occupied
+    cycle = gt.copy()
+    cycle[2] = gt[0]
+    cycle[0, :3, 3], cycle[1, :3, 3] = gt[1, :3, 3], gt[2, :3, 3]
+    h = Hypothesis(cycle, float(pf.score(cycle[None])[0]))
+    _, share = moves.fit_shares(pf, cycle)
+    misfits = [k for k in range(3) if share[k] < pf.params.refit_below]
+    assert misfits == [0, 1]
+    assert moves._occupants(pf, h, misfits) == [2]
+    assert moves._occupants(pf, Hypothesis(gt, 0.0), misfits) == []
+    best = moves.refit(pf, h)
+    assert max(np.linalg.norm(best.poses[k, :3, 3] - gt[k, :3, 3]) for k in range(3)) < 0.015
+
+
+def _rounds(pf, gt, monkeypatch, shares, gains, occupants=(2,)):
+    """The groups `_refit_rounds` hands `_refit_group`, given the misfits' `shares` per round and
+    whether each call gains (`fit_shares`, `_refit_group` and `_occupants` replaced)."""
+    groups = []
+    shares, gains = iter(shares), iter(gains)
+    monkeypatch.setattr(moves, "fit_shares", lambda pf_, T: (np.ones(3, int), np.array(next(shares))))
+    monkeypatch.setattr(moves, "_occupants", lambda pf_, best, misfits: list(occupants))
+
+    def group(pf_, best, g):
+        groups.append(g)
+        return Hypothesis(best.poses, best.score + next(gains))
+
+    monkeypatch.setattr(moves, "_refit_group", group)
+    moves._refit_rounds(pf, Hypothesis(gt, -10.0), rounds=3)
+    return groups
+
+
+def test_misfits_that_gain_nothing_are_searched_again_once_with_their_occupants(scene, monkeypatch):
+    gt, pf = scene
+    assert _rounds(pf, gt, monkeypatch, [[0.1, 0.2, 1.0]], [0.0, 0.0]) == [[0, 1], [0, 1, 2]]
+    # a gain of the wider group goes on to the next round; only once wider
+    got = _rounds(pf, gt, monkeypatch, [[0.1, 0.2, 1.0]] * 3, [0.0, 1.0, 0.0, 0.0])
+    assert got == [[0, 1], [0, 1, 2], [0, 1]]
+    assert _rounds(pf, gt, monkeypatch, [[0.1, 0.2, 1.0]], [0.0], occupants=()) == [[0, 1]]
+
+
+def test_after_a_gain_a_single_misfit_is_searched_again(scene, monkeypatch):
+    """The first round needs two misfits (one alone is leave-one-out's), a later one, after the
+    scene changed, one."""
+    gt, pf = scene
+    got = _rounds(pf, gt, monkeypatch, [[0.1, 0.2, 1.0], [0.1, 1.0, 1.0], [1.0, 1.0, 1.0]], [1.0, 1.0])
+    assert got == [[0, 1], [0]]
+    assert _rounds(pf, gt, monkeypatch, [[0.1, 1.0, 1.0]], []) == []

@@ -25,9 +25,11 @@ while their diffusion anneals. Beyond the seed:
   stacked on it cannot come down while its partner sits where it was); then the misfits (objects
   whose shown pixels the readings bear out least) taken out together, each searched by the
   multi-start with the others in place, and every combination of their best places scored as a
-  whole scene (a cycle of objects at each other's places); the moves of a kind are
-  searched together (each step of all of them one scoring and one ICP call) and tested in order,
-  and after a kept one that shifted an object by more than 1 cm the rest are searched again;
+  whole scene (a cycle of objects at each other's places), with the objects that hold a misfit's
+  own best place (borne out there) taken out too where the misfits alone gain nothing; the moves
+  of a kind are searched together (each step of all of them one scoring and one ICP call) and
+  tested in order, and after a kept one that shifted an object by more than 1 cm the rest are
+  searched again;
 - adaptive annealing of lambda_r: each iteration's scale is the one that leaves a scheduled
   effective sample size (from half the particles down to a tenth), so the filter is independent of
   the likelihood's absolute scale (resolution, pixel counts);

@@ -305,7 +305,7 @@ def fit_shares(pf: ParticleFilter, T: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 
 MAX_REFIT = 5  # the most misfits `refit` searches again together
-REFIT_PLACES = {2: 6, 3: 5, 4: 4, 5: 3}  # per number of misfits, the places kept for each (<= 1,296 scenes)
+REFIT_PLACES = {1: 8, 2: 6, 3: 5, 4: 4, 5: 3}  # per group size, the places searched for each (<= 1,024 combinations)
 
 
 def refit(pf: ParticleFilter, best: Hypothesis, rounds: int = 2) -> Hypothesis:
@@ -313,9 +313,11 @@ def refit(pf: ParticleFilter, best: Hypothesis, rounds: int = 2) -> Hypothesis:
     less than `params.refit_below` (`fit_shares`; two or more, at most `MAX_REFIT`, the worst)
     taken out at once, each searched by the multi-start with the others in place
     (`ParticleFilter.multistarts`) and its best distinct places kept (`_distinct_places`); then
-    every combination of one place per misfit scored as a whole scene, the best `move_fits` ICP'd
-    and kept where the scene scores better (`keep_first_better`); then the misfits of the new
-    scene, up to `rounds` times. Objects at each other's places in a cycle (a box where a cylinder
+    every combination of one place per misfit (or its present pose) scored as a whole scene, the
+    best `move_fits` ICP'd and kept where the scene scores better (`keep_first_better`); then the
+    misfits of the new scene (one is enough now), up to `rounds` times. Misfits that gain nothing
+    are searched once more with their occupants (`_occupants`): the objects sitting where a
+    misfit fits best, borne out there, which held in place keep the misfit out. Objects at each other's places in a cycle (a box where a cylinder
     is, the cylinder where a brick is, the brick where the box is) each explain their place
     badly, and no move of one or two of them leads out; nor does placing them one by one, where
     the largest explains more of another's unoccluded place than of its own occluded one. Scoring
@@ -330,41 +332,87 @@ def refit(pf: ParticleFilter, best: Hypothesis, rounds: int = 2) -> Hypothesis:
 
 
 def _refit_rounds(pf: ParticleFilter, best: Hypothesis, rounds: int) -> Hypothesis:
-    """`refit`'s rounds, without the swaps after them."""
-    from itertools import product
-
-    from goalscene.perception.filter.filter import Job
-
-    K, p = len(pf.priors), pf.params
-    for _ in range(rounds):
+    """`refit`'s rounds, without the swaps after them. A round whose misfits find no better scene
+    is tried once more with their occupants (`_occupants`) in the group."""
+    p = pf.params
+    widened = False
+    for n in range(rounds):
         shares = fit_shares(pf, best.poses)
         if shares is None:
             return best
         live = ~parked(best.poses[None])[0]
         group = [int(k) for k in np.argsort(shares[1], kind="stable") if shares[1][k] < p.refit_below and live[k]]
         group = sorted(group[:MAX_REFIT])
-        if len(group) < 2:
+        if len(group) < (2 if n == 0 else 1):  # one misfit alone: leave-one-out's, unless the scene changed since
             return best
-        base = best.poses.copy()
-        base[group, 0, 3] += PARK
-        held = [j for j in range(K) if j not in group]
-        found = pf.multistarts([Job(k, base, None, held, shifted=True) for k in group])
-        places = [_distinct_places(pf, k, c.scenes, c.scores, REFIT_PLACES[len(group)]) for k, c in zip(group, found)]
-        if not all(places):
-            return best
-        combos = list(product(*places))
-        scenes = np.repeat(base[None], len(combos), axis=0)
-        for n, combo in enumerate(combos):
-            scenes[n, group] = combo
-        sc = pf.score(scenes)
-        top = np.argsort(-sc)[: p.move_fits]
-        top = top[np.isfinite(sc[top])]
         before = best.score
-        if len(top):
-            best = keep_first_better(pf, best, best.poses, scenes[top], None)[0]
+        best = _refit_group(pf, best, group)
+        if best.score <= before and not widened:
+            widened = True
+            wider = sorted(set(group) | set(_occupants(pf, best, group)))
+            if len(wider) > len(group) and len(wider) <= MAX_REFIT:
+                best = _refit_group(pf, best, wider)
         if best.score <= before:
             return best
     return best
+
+
+def _refit_group(pf: ParticleFilter, best: Hypothesis, group: list[int]) -> Hypothesis:
+    """One round of `refit` on the objects `group` (1 to `MAX_REFIT`): taken out together, each
+    multi-started with the others in place, every combination of their distinct places and
+    present poses scored, the best kept where the scene scores better."""
+    from itertools import product
+
+    from goalscene.perception.filter.filter import Job
+
+    K, p = len(pf.priors), pf.params
+    base = best.poses.copy()
+    base[group, 0, 3] += PARK
+    held = [j for j in range(K) if j not in group]
+    found = pf.multistarts([Job(k, base, None, held, shifted=True) for k in group])
+    places = [_distinct_places(pf, k, c.scenes, c.scores, REFIT_PLACES[len(group)]) for k, c in zip(group, found)]
+    if not all(places):
+        return best
+    places = [[best.poses[k], *ps] for k, ps in zip(group, places)]  # each may also stay where it is
+    combos = list(product(*places))[1:]  # less the present scene
+    scenes = np.repeat(base[None], len(combos), axis=0)
+    for n, combo in enumerate(combos):
+        scenes[n, group] = combo
+    sc = pf.score(scenes)
+    top = np.argsort(-sc)[: p.move_fits]
+    top = top[np.isfinite(sc[top])]
+    if len(top):
+        best = keep_first_better(pf, best, best.poses, scenes[top], None)[0]
+    return best
+
+
+OCCUPIED = 0.5  # the share of an object's explained cells a misfit's own best place covers (`_occupants`)
+
+
+def _occupants(pf: ParticleFilter, best: Hypothesis, misfits: Sequence[int]) -> list[int]:
+    """The objects of `best` (not `misfits`) sitting where a misfit fits best alone: each misfit
+    multi-started with every other object out of view, and an object whose explained cells
+    (`_explained_cells`) lie within 1 cm of that best pose's surface for `OCCUPIED` of them or more.
+    A mug at a cylinder's place explains it well (it is no misfit), and the cylinder, left
+    elsewhere, cannot come back while the mug is held there: both must be placed again."""
+    from goalscene.perception.filter.filter import Job
+
+    alone = best.poses.copy()
+    alone[~parked(alone[None])[0], 0, 3] += PARK
+    found = pf.multistarts([Job(k, alone, None, [], shifted=True) for k in misfits])
+    cells = _explained_cells(pf, best.poses)
+    out: set[int] = set()
+    for k, c in zip(misfits, found):
+        i = int(np.argmax(c.scores))
+        if not np.isfinite(c.scores[i]):
+            continue
+        for j, there in cells.items():
+            if j in misfits or j in out:
+                continue
+            d, _ = nearest_surface(there, pf.priors, c.scenes[i], [k], 0.01)
+            if np.mean(np.isfinite(d)) >= OCCUPIED:
+                out.add(j)
+    return sorted(out)
 
 
 def _distinct_places(pf: ParticleFilter, k: int, scenes: np.ndarray, scores: np.ndarray, n: int) -> list[np.ndarray]:
