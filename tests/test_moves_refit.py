@@ -205,3 +205,20 @@ def test_after_a_gain_a_single_misfit_is_searched_again(scene, monkeypatch):
     got = _rounds(pf, gt, monkeypatch, [[0.1, 0.2, 1.0], [0.1, 1.0, 1.0], [1.0, 1.0, 1.0]], [1.0, 1.0])
     assert got == [[0, 1], [0]]
     assert _rounds(pf, gt, monkeypatch, [[0.1, 1.0, 1.0]], []) == []
+
+
+def test_a_refit_group_also_scores_each_member_kept_where_it_is(scene, monkeypatch):
+    """The combinations of `_refit_group` give each member its present pose too (beside its
+    searched places), less the present scene itself: one member can move while the other stays."""
+    gt, pf = scene
+    off = gt.copy()
+    off[1, :3, 3] += 0.05
+    scored = []
+    score = pf.score
+    monkeypatch.setattr(pf, "score", lambda T, parts=None: scored.append((np.array(T), parts)) or score(T, parts))
+    moves._refit_group(pf, Hypothesis(off, float(score(off[None])[0])), [0, 1])
+    combos = next(T for T, parts in scored if parts is None)  # the combinations, scored whole in one batch
+    kept0 = np.all(np.isclose(combos[:, 0], off[0]), axis=(1, 2))
+    kept1 = np.all(np.isclose(combos[:, 1], off[1]), axis=(1, 2))
+    assert np.any(kept0 & ~kept1) and np.any(kept1 & ~kept0)
+    assert not np.any(kept0 & kept1)
