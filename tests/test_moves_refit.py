@@ -157,7 +157,8 @@ def test_an_object_borne_out_at_a_misfits_place_is_found_as_its_occupant(occupie
     """A cycle whose third object explains the place it took well (the cylinder at the first
     box's place, share >= refit_below) is no misfit: the misfits searched with it held cannot take
     that place back. `_occupants` finds it (the first box, searched alone, fits best where the
-    cylinder sits); the true scene has none. The refit then puts the cycle back."""
+    cylinder sits); the true scene has none. End to end, the refit puts the cycle back (which of
+    its rounds does it depends on the draws; the rounds' logic is tested below)."""
     gt, pf = occupied
     cycle = gt.copy()
     cycle[2] = gt[0]

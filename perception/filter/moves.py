@@ -315,13 +315,14 @@ def refit(pf: ParticleFilter, best: Hypothesis, rounds: int = 2) -> Hypothesis:
     (`ParticleFilter.multistarts`) and its best distinct places kept (`_distinct_places`); then
     every combination of one place per misfit (or its present pose) scored as a whole scene, the
     best `move_fits` ICP'd and kept where the scene scores better (`keep_first_better`); then the
-    misfits of the new scene (one is enough now), up to `rounds` times. Misfits that gain nothing
-    are searched once more with their occupants (`_occupants`): the objects sitting where a
-    misfit fits best, borne out there, which held in place keep the misfit out. Objects at each other's places in a cycle (a box where a cylinder
-    is, the cylinder where a brick is, the brick where the box is) each explain their place
-    badly, and no move of one or two of them leads out; nor does placing them one by one, where
-    the largest explains more of another's unoccluded place than of its own occluded one. Scoring
-    the combinations whole weighs the occlusions they make of each other. The multi-starts also
+    misfits of the new scene (one is enough after a gain), up to `rounds` times. Objects at each
+    other's places in a cycle (a box where a cylinder is, the cylinder where a brick is, the brick
+    where the box is) each explain their place badly, and no move of one or two of them leads out;
+    nor does placing them one by one, where the largest explains more of another's unoccluded
+    place than of its own occluded one. Scoring the combinations whole weighs the occlusions they
+    make of each other. Misfits that gain nothing are searched once more with their occupants
+    (`_occupants`): the objects borne out where a misfit fits best, which, held in place, keep it
+    out (a mug at a cylinder's place explains it well and is no misfit). The multi-starts also
     fit shifted poses (`Proposals.shifted`): a misfit is often an occluded box that shows one end.
     Where the misfits moved, the pair swaps (`swaps`) run again: the scene they leave can hold two
     other objects at each other's places that exchanging only now pays for (v2-0-006: a mug and
