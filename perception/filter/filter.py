@@ -35,6 +35,7 @@ from goalscene.perception.filter.params import PARK, FilterParams, Hypothesis, S
 from goalscene.perception.filter.proposals import Proposals
 from goalscene.perception.filter.scoring import RenderScorer
 from goalscene.perception.filter.shapes import ShapePrior, static_solids
+from goalscene.perception.filter.turns import turn_polish
 from goalscene.perception.frames import Frame
 from goalscene.perception.plugin import Progress
 from goalscene.perception.resampling import normalized_weights
@@ -301,14 +302,15 @@ class ParticleFilter:
 
     def refine(self, T: np.ndarray, lw: np.ndarray, best: Hypothesis) -> Hypothesis:
         """The final ICP of `best` and the `distinct` best particles: the best scoring of them and
-        their unrefined selves (a refined one wins a tie; `best` kept if none is better)."""
+        their unrefined selves (a refined one wins a tie; `best` kept if none is better); then
+        each object turned in place where that scores better (`turns.turn_polish`)."""
         cands = self.distinct(T, lw, best.poses)
         refined = np.concatenate([self.icp(np.stack(cands)), np.stack(cands)])
         scores = self.score(refined)
         j = int(np.argmax(scores))
         if scores[j] >= best.score or j < len(cands):
-            return Hypothesis(refined[j], scores[j])
-        return best
+            best = Hypothesis(refined[j], scores[j])
+        return turn_polish(self, best, self.params.turns)
 
     def initial_particles(self) -> np.ndarray:
         """`particles` scenes (P, K, 4, 4), every object drawn from the initial proposal; with

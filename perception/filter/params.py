@@ -73,6 +73,9 @@ class FilterParams:
     default, as before them) the surface probes alone: on, the 20 synthetic scenes of seed 0 had
     72/80 objects < 1 cm (off: 80/80) on an H200 at 100 x 60, the others 12-73 mm off (bench/NOTES.md);
     refine_top: how many of the best distinct hypotheses ICP refines (0: none);
+    turns: the final refinement then turns each object about the support's normal by each of
+    `turns` - 1 yaws a full turn apart, fits each alone, and keeps the best where the scene scores
+    better (`turns.turn_polish`: a mug's handle, a block's near-alike sides; 0 or 1: off);
     search_fraction: the share of the iterations spent on the per-object search;
     oversample: proposals drawn per particle when an object's search starts;
     assign: test the best one-to-one assignment of the objects to the places the estimate and the
@@ -141,6 +144,7 @@ class FilterParams:
     constraints: bool = True
     interior_probes: bool = False
     refine_top: int = 4
+    turns: int = 12
     search_fraction: float = 0.5
     oversample: int = 4
     assign: bool = False
@@ -177,6 +181,8 @@ class FilterParams:
                 f"start_yaws, move_fits and restarts must be >= 1, got {self.start_yaws}, {self.move_fits}, "
                 f"{self.restarts}"
             )
+        if not 0 <= self.turns <= 360:
+            raise ValueError(f"turns must be in [0, 360], got {self.turns}")
         if not 0 <= self.refit_below <= 1:
             raise ValueError(f"refit_below must be in [0, 1], got {self.refit_below}")
         if self.occlusion is not None and not 0 <= self.occlusion <= 1:
