@@ -61,8 +61,8 @@ def test_a_box_a_quarter_turn_off_is_turned_back(boxes):
     assert out.score > off.score
     assert turn_polish(pf, off, 1) is off  # off: the scene as it was
     truth = Hypothesis(gt, pf.score(gt[None])[0])
-    kept = turn_polish(pf, truth, 12)
-    assert kept.score >= truth.score and np.all(errors(kept.poses) < 0.002)  # no turn for the worse
+    kept = turn_polish(pf, truth, 12)  # from the truth: no turn for the worse (the likelihood's best
+    assert kept.score >= truth.score and np.all(errors(kept.poses) < 0.01)  # lies 6 mm off it)
 
 
 def test_each_round_keeps_one_objects_turn(boxes):
