@@ -3,7 +3,8 @@
 `ParticleFilter` holds what one frame fixes (the support plane, the shape priors, the foreground,
 the scorer, the constraint kernel, the batched ICP, the proposals) and runs the stages: the
 per-object beam search, the joint filter with its global moves (`perception.filter.moves`), and
-the final ICP refinement. See the package's docstring for the method.
+the final ICP refinement with each object's turns in place (`perception.filter.turns`). See the
+package's docstring for the method.
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ class FilterResult:
     """The best scene (K, 4, 4) T_camera_object, its log-likelihood, the particle set and trace;
     `seconds` of the run and, per stage ("setup": the filter's construction, "search": the
     per-object beam search, "joint": the joint filter's iterations, "moves": the global moves,
-    "refine": the final ICP), its seconds in `stages`; `cut`: the first stage the time budget cut
+    "refine": the final ICP and turns), its seconds in `stages`; `cut`: the first stage the time budget cut
     short or skipped work of ("search", "joint", "moves", "refine"; "": every stage ran to its
     end)."""
 
@@ -333,7 +334,7 @@ class ParticleFilter:
     def run(self, progress: Progress | None = None, *, deadline: Deadline | None = None) -> FilterResult:
         """Per-object beam search (each object in turn, the ones before it placed, the ones after
         it parked; `beam` distinct partial scenes kept, each with its own population), then the
-        joint filter over all objects with the global moves, then ICP refinement. The first
+        joint filter over all objects with the global moves, then ICP refinement and turns. The first
         `search_fraction` of the iterations go to the per-object stage. With `restarts` > 1 the
         search and the joint filter run again from scratch, and the best-scoring run is refined.
 
