@@ -1,15 +1,17 @@
 """The final refinement's turns (`turns.turn_polish`): the yaws about the support's normal against
-SciPy's rotations, and boxes a quarter turn off in an otherwise true synthetic scene turned back,
-one object a round, parked objects left alone, on a frame scored by the Warp CPU likelihood."""
+SciPy's rotations and the flips upside down, boxes a quarter turn off in an otherwise true
+synthetic scene turned back, one object a round, parked objects left alone, and the real frame's
+mug stood on its rim turned upright, each scored by the Warp CPU likelihood."""
 
 import numpy as np
 import pytest
+from helpers import YCBV_FRAME
 from scipy.spatial.transform import Rotation
 
 from goalscene.perception.filter import FilterParams, Hypothesis, ParticleFilter
 from goalscene.perception.filter.params import PARK
-from goalscene.perception.filter.turns import turn_polish, yaw_rotations
-from goalscene.perception.frames import load_meshes
+from goalscene.perception.filter.turns import turn_polish, turn_rotations, yaw_rotations
+from goalscene.perception.frames import load_meshes, read_frame
 from goalscene.perception.metrics import add_s, model_points
 from goalscene.perception.synthetic import PRIMESENSE, synthetic_frame
 
@@ -22,6 +24,16 @@ def test_the_yaws_are_the_turns_about_the_normal_a_full_turn_apart():
     want = Rotation.from_rotvec(np.radians(30.0 * np.arange(1, 12))[:, None] * n).as_matrix()
     np.testing.assert_allclose(R, want, atol=1e-12)
     assert yaw_rotations(n, 1).shape == (0, 3, 3)
+    np.testing.assert_array_equal(turn_rotations(n, 12, False), R)
+    both = turn_rotations(n, 12, True)
+    assert both.shape == (23, 3, 3)
+    np.testing.assert_allclose(both[:11], R)
+    flips = both[11:]
+    np.testing.assert_allclose(flips @ n, np.tile(-n, (12, 1)), atol=1e-12)  # upside down
+    np.testing.assert_allclose(flips @ flips.transpose(0, 2, 1), np.tile(np.eye(3), (12, 1, 1)), atol=1e-12)
+    assert np.allclose(np.linalg.det(flips), 1.0)
+    axes = [Rotation.from_matrix(F).as_rotvec() for F in flips]  # half turns about level axes 15 deg apart
+    assert np.allclose(np.linalg.norm(axes, axis=1), np.pi) and np.allclose(np.dot(axes, n), 0.0, atol=1e-9)
 
 
 @pytest.fixture(scope="module")
@@ -85,6 +97,24 @@ def test_a_parked_object_is_not_turned(boxes):
     out = turn_polish(pf, parked, 12)
     np.testing.assert_array_equal(out.poses[0], T[0])
     assert errors(out.poses)[2] < 0.002
+
+
+def test_the_real_mug_stood_on_its_rim_is_turned_upright_by_the_flips():
+    """YCB-Video 000001, the true scene with the mug upside down: ADD-S, lenient with a mug's flip,
+    calls it 8 mm off; the yaws alone leave it upside down, the flips stand it upright again."""
+    f = read_frame(YCBV_FRAME)
+    names = list(f.ground_truth)
+    gt = np.stack([f.ground_truth[n].matrix for n in names])
+    pf = ParticleFilter(load_meshes(f, names), names, f, np.random.default_rng(0), FilterParams(particles=40))
+    k = names.index("025_mug")
+    T = gt.copy()
+    T[k, :3, :3] = turn_rotations(pf.plane.normal, 12, True)[11] @ gt[k, :3, :3]
+    rim = Hypothesis(T, pf.score(T[None])[0])
+    yaws = turn_polish(pf, rim, 12)
+    assert np.dot(yaws.poses[k, :3, 2], gt[k, :3, 2]) < -0.9  # its axis still points down
+    upright = turn_polish(pf, rim, 12, flips=True)
+    assert np.dot(upright.poses[k, :3, 2], gt[k, :3, 2]) > 0.99
+    assert upright.score > max(yaws.score, pf.score(gt[None])[0])
 
 
 @pytest.mark.parametrize("bad", [-1, 361])

@@ -94,7 +94,7 @@ def work_plan(p: FilterParams, K: int, n_search: int) -> tuple[dict[str, int], d
         "replace": 57.0 * K,
         "replace-pairs": 129.0 * K,
         "refit": 60.0 * K,
-        "refine": 6.0 + (12.0 * K if p.turns > 1 else 0.0),  # the turns' fits: 0.6 s for 3 objects
+        "refine": 6.0 + (12.0 * K * (2 if p.flips else 1) if p.turns > 1 else 0.0),  # turns: 0.6 s per 3 objects
     }
     return plan, priors
 

@@ -311,7 +311,7 @@ class ParticleFilter:
         j = int(np.argmax(scores))
         if scores[j] >= best.score or j < len(cands):
             best = Hypothesis(refined[j], scores[j])
-        return turn_polish(self, best, self.params.turns)
+        return turn_polish(self, best, self.params.turns, flips=self.params.flips)
 
     def initial_particles(self) -> np.ndarray:
         """`particles` scenes (P, K, 4, 4), every object drawn from the initial proposal; with

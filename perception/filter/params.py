@@ -76,6 +76,7 @@ class FilterParams:
     turns: the final refinement then turns each object about the support's normal by each of
     `turns` - 1 yaws a full turn apart, fits each alone, and keeps the best where the scene scores
     better (`turns.turn_polish`: a mug's handle, a block's near-alike sides; 0 or 1: off);
+    flips: the turns also turn each object upside down at each yaw (a mug standing on its rim);
     search_fraction: the share of the iterations spent on the per-object search;
     oversample: proposals drawn per particle when an object's search starts;
     assign: test the best one-to-one assignment of the objects to the places the estimate and the
@@ -145,6 +146,7 @@ class FilterParams:
     interior_probes: bool = False
     refine_top: int = 4
     turns: int = 12
+    flips: bool = True
     search_fraction: float = 0.5
     oversample: int = 4
     assign: bool = False
