@@ -68,12 +68,12 @@ def test_a_box_a_quarter_turn_off_is_turned_back(boxes):
     gt, pf, errors = boxes
     off = _quarter_turned(pf, gt, [2])
     assert errors(off.poses)[2] > 0.015 and off.score < pf.score(gt[None])[0] - 50
-    out = turn_polish(pf, off, 12)
+    out = turn_polish(pf, off, 12, flips=False)
     assert np.all(errors(out.poses) < 0.002)
     assert out.score > off.score
-    assert turn_polish(pf, off, 1) is off  # off: the scene as it was
+    assert turn_polish(pf, off, 1, flips=False) is off  # off: the scene as it was
     truth = Hypothesis(gt, pf.score(gt[None])[0])
-    kept = turn_polish(pf, truth, 12)  # from the truth: no turn for the worse (the likelihood's best
+    kept = turn_polish(pf, truth, 12, flips=False)  # from the truth: no turn for the worse (the likelihood's best
     assert kept.score >= truth.score and np.all(errors(kept.poses) < 0.01)  # lies 6 mm off it)
 
 
@@ -82,19 +82,28 @@ def test_each_round_keeps_one_objects_turn(boxes):
     off = _quarter_turned(pf, gt, [0, 2])
     before = errors(off.poses)
     assert np.all(before[[0, 2]] > 0.015)
-    one = errors(turn_polish(pf, off, 12, rounds=1).poses)
+    one = errors(turn_polish(pf, off, 12, flips=False, rounds=1).poses)
     assert np.sum(one[[0, 2]] < 0.005) == 1  # one box back, the other as it was
     assert np.isclose(one[[0, 2]].max(), before[[0, 2]].max(), atol=1e-3)
-    assert np.all(errors(turn_polish(pf, off, 12, rounds=2).poses) < 0.005)
+    assert np.all(errors(turn_polish(pf, off, 12, flips=False, rounds=2).poses) < 0.005)
 
 
-def test_a_parked_object_is_not_turned(boxes):
+def test_a_parked_object_is_not_turned(boxes, monkeypatch):
+    """Out of view it explains nothing whichever way it faces: no turn of it is fitted or scored."""
     gt, pf, errors = boxes
     off = _quarter_turned(pf, gt, [2])
     T = off.poses.copy()
     T[0, :3, 3] = [PARK, 0.0, 1.0]
     parked = Hypothesis(T, pf.score(T[None])[0])
-    out = turn_polish(pf, parked, 12)
+    fits, icp = [], pf.coarse_icp
+
+    def recorded(cand, **kw):
+        fits.append(kw["movable"])
+        return icp(cand, **kw)
+
+    monkeypatch.setattr(pf, "coarse_icp", recorded)
+    out = turn_polish(pf, parked, 12, flips=False)
+    assert fits and not any(m[:, 0].any() for m in fits)  # no turn of the parked object
     np.testing.assert_array_equal(out.poses[0], T[0])
     assert errors(out.poses)[2] < 0.002
 
@@ -110,7 +119,7 @@ def test_the_real_mug_stood_on_its_rim_is_turned_upright_by_the_flips():
     T = gt.copy()
     T[k, :3, :3] = turn_rotations(pf.plane.normal, 12, True)[11] @ gt[k, :3, :3]
     rim = Hypothesis(T, pf.score(T[None])[0])
-    yaws = turn_polish(pf, rim, 12)
+    yaws = turn_polish(pf, rim, 12, flips=False)
     assert np.dot(yaws.poses[k, :3, 2], gt[k, :3, 2]) < -0.9  # its axis still points down
     upright = turn_polish(pf, rim, 12, flips=True)
     assert np.dot(upright.poses[k, :3, 2], gt[k, :3, 2]) > 0.99

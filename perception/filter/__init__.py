@@ -44,9 +44,9 @@ while their diffusion anneals. Beyond the seed:
   (`perception.icp.SceneICP`: Warp kernels on a GPU, SciPy KD-trees on the CPU, so it runs where
   open3d is absent), each observed point pulling on the object nearest to it; the refined
   hypotheses go back into the particle set after each stage;
-- at the end, each object turned in place about the support's normal (12 yaws, each fitted
-  alone), a turn kept where the scene scores better (`turns`: a handle or a near-square side
-  that the search left the wrong way round);
+- at the end, each object turned in place about the support's normal (12 yaws) and upside down
+  at each of them, each turn fitted alone, one kept where the scene scores better (`turns`: a
+  handle, a near-square side or a mug on its rim that the search left the wrong way round);
 - opt-in: restarts of the search and joint filter from scratch, the best-scoring run refined
   (`restarts`), and an assignment move that solves which object belongs at which place for all
   at once (`assign`; both measured in bench/NOTES.md).

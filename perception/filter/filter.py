@@ -49,9 +49,9 @@ class FilterResult:
     """The best scene (K, 4, 4) T_camera_object, its log-likelihood, the particle set and trace;
     `seconds` of the run and, per stage ("setup": the filter's construction, "search": the
     per-object beam search, "joint": the joint filter's iterations, "moves": the global moves,
-    "refine": the final ICP and turns), its seconds in `stages`; `cut`: the first stage the time budget cut
-    short or skipped work of ("search", "joint", "moves", "refine"; "": every stage ran to its
-    end)."""
+    "refine": the final ICP and turns), its seconds in `stages`; `cut`: the first stage the time
+    budget cut short or skipped work of ("search", "joint", "moves", "refine"; "": every stage ran
+    to its end)."""
 
     T_camera_objects: np.ndarray
     score: float
@@ -334,9 +334,10 @@ class ParticleFilter:
     def run(self, progress: Progress | None = None, *, deadline: Deadline | None = None) -> FilterResult:
         """Per-object beam search (each object in turn, the ones before it placed, the ones after
         it parked; `beam` distinct partial scenes kept, each with its own population), then the
-        joint filter over all objects with the global moves, then ICP refinement and turns. The first
-        `search_fraction` of the iterations go to the per-object stage. With `restarts` > 1 the
-        search and the joint filter run again from scratch, and the best-scoring run is refined.
+        joint filter over all objects with the global moves, then ICP refinement and turns. The
+        first `search_fraction` of the iterations go to the per-object stage. With `restarts` > 1
+        the search and the joint filter run again from scratch, and the best-scoring run is
+        refined.
 
         `progress` hears of every stage's work (`budget.WorkMeter`: iteration-equivalents; done ==
         total once, as the run returns). With a `deadline` (default: `params.budget` from now, or

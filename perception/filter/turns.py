@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from goalscene.domain.rotations import axis_angle_rotations
 from goalscene.perception.filter.annealing import object_rows
 from goalscene.perception.filter.params import Hypothesis, parked
 
@@ -32,10 +33,7 @@ FIT_ITERATIONS = 10  # the ICP iterations of each turn's own fit, as in the mult
 def yaw_rotations(normal: np.ndarray, turns: int) -> np.ndarray:
     """(turns - 1, 3, 3): the rotations about unit vector `normal` by each of turns - 1 angles a
     full turn apart (the identity left out)."""
-    n = np.asarray(normal, dtype=np.float64)
-    cross = np.array([[0.0, -n[2], n[1]], [n[2], 0.0, -n[0]], [-n[1], n[0], 0.0]])
-    a = 2 * np.pi * np.arange(1, turns) / turns
-    return np.eye(3) + np.sin(a)[:, None, None] * cross + (1 - np.cos(a))[:, None, None] * (cross @ cross)
+    return axis_angle_rotations(np.asarray(normal, dtype=np.float64), 2 * np.pi * np.arange(1, turns) / turns)
 
 
 def turn_rotations(normal: np.ndarray, turns: int, flips: bool) -> np.ndarray:
@@ -47,11 +45,11 @@ def turn_rotations(normal: np.ndarray, turns: int, flips: bool) -> np.ndarray:
         return R
     n = np.asarray(normal, dtype=np.float64)
     level = np.cross(n, np.eye(3)[int(np.argmin(np.abs(n)))])
-    flip = yaw_rotations(level / np.linalg.norm(level), 2)[0]
+    flip = axis_angle_rotations(level / np.linalg.norm(level), np.pi)
     return np.concatenate([R, np.concatenate([np.eye(3)[None], R]) @ flip])
 
 
-def turned(pf: ParticleFilter, T: np.ndarray, objects: list[int], turns: int, flips: bool = False) -> np.ndarray:
+def turned(pf: ParticleFilter, T: np.ndarray, objects: list[int], turns: int, *, flips: bool) -> np.ndarray:
     """(len(objects), M, K, 4, 4): scene T (K, 4, 4) with each of `objects` turned through its
     origin by each of the M `turn_rotations`, each fitted by ICP with only that object moving (the
     multi-start's coarse ICP; one call for all)."""
@@ -70,9 +68,7 @@ def turned(pf: ParticleFilter, T: np.ndarray, objects: list[int], turns: int, fl
     return fitted.reshape(len(objects), m, K, 4, 4)
 
 
-def turn_polish(
-    pf: ParticleFilter, best: Hypothesis, turns: int, rounds: int = ROUNDS, flips: bool = False
-) -> Hypothesis:
+def turn_polish(pf: ParticleFilter, best: Hypothesis, turns: int, *, flips: bool, rounds: int = ROUNDS) -> Hypothesis:
     """`best` with its objects turned where that scores better: per round, every object not yet
     turned is turned by each of `turns` - 1 yaws (with `flips`, also upside down at each of the
     `turns` yaws) and fitted alone (`turned`); each object's best turn is scored as it is and after
@@ -85,7 +81,7 @@ def turn_polish(
     for _ in range(rounds):
         if not live:
             break
-        cand = turned(pf, best.poses, live, turns, flips)
+        cand = turned(pf, best.poses, live, turns, flips=flips)
         scores = pf.score(cand.reshape(-1, *cand.shape[2:])).reshape(cand.shape[:2])
         picks = cand[np.arange(len(live)), np.argmax(scores, axis=1)]  # each object's best turn
         both = np.concatenate([picks, pf.icp(picks)])
