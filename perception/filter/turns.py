@@ -45,7 +45,7 @@ def turn_rotations(normal: np.ndarray, turns: int, flips: bool) -> np.ndarray:
         return R
     n = np.asarray(normal, dtype=np.float64)
     level = np.cross(n, np.eye(3)[int(np.argmin(np.abs(n)))])
-    flip = axis_angle_rotations(level / np.linalg.norm(level), np.pi)
+    flip = axis_angle_rotations(level / np.linalg.norm(level), np.array(np.pi))
     return np.concatenate([R, np.concatenate([np.eye(3)[None], R]) @ flip])
 
 
