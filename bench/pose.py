@@ -4,6 +4,7 @@
     .venv/bin/python -m bench.pose --device cuda:0       # GPU sweep of particles x iterations
     .venv/bin/python -m bench.pose --synthetic 5         # also 5 synthetic scenes (needs open3d)
     .venv/bin/python -m bench.pose --profile ...         # + where the first run's seconds go (cProfile)
+    .venv/bin/python -m bench.pose --config 40x30 --option move_fits=2   # any FilterParams field (A/B)
     .venv/bin/python -m bench.pose --synthetic 20 --write-synthetic .gpu/synth20   # frames to carry
 
 Runs with only numpy, scipy, warp and trimesh importable (no open3d, matplotlib or tqdm): the
@@ -82,11 +83,17 @@ class DeviceCalls:
             setattr(cls, name, self._saved[key])
 
 
-def run_one(frame, names, meshes, device: str, particles: int, iterations: int, resolution, seed: int) -> dict:
+def run_one(
+    frame, names, meshes, device: str, particles: int, iterations: int, resolution, seed: int, options=None
+) -> dict:
+    """One estimate of `frame`'s objects: its seconds, stages, device calls and ADD-S. `options`:
+    other FilterParams fields (over the device's defaults)."""
     from goalscene.perception.filter import ParticleFilterEstimator
     from goalscene.perception.metrics import add_s, model_points
 
-    est = ParticleFilterEstimator(device=device, particles=particles, iterations=iterations, resolution=resolution)
+    est = ParticleFilterEstimator(
+        device=device, particles=particles, iterations=iterations, resolution=resolution, **(options or {})
+    )
     with DeviceCalls() as dev:
         t = time.perf_counter()
         out = est.estimate(frame, names, np.random.default_rng(seed))
@@ -96,6 +103,7 @@ def run_one(frame, names, meshes, device: str, particles: int, iterations: int, 
         "particles": particles,
         "iterations": iterations,
         "seed": seed,
+        "options": dict(options or {}),
         "seconds": wall,
         "filter_seconds": est.last_result.seconds,
         "stages": est.last_result.stages,
@@ -106,7 +114,7 @@ def run_one(frame, names, meshes, device: str, particles: int, iterations: int, 
     }
 
 
-def _profile(frame, names, meshes, device, particles, iterations, resolution, seed) -> str:
+def _profile(frame, names, meshes, device, particles, iterations, resolution, seed, options=None) -> str:
     """The cumulative seconds of the filter's parts in one run (cProfile), as text; also written to
     $OUT/pose_profile.txt."""
     import cProfile
@@ -115,7 +123,7 @@ def _profile(frame, names, meshes, device, particles, iterations, resolution, se
 
     prof = cProfile.Profile()
     prof.enable()
-    run_one(frame, names, meshes, device, particles, iterations, resolution, seed)
+    run_one(frame, names, meshes, device, particles, iterations, resolution, seed, options)
     prof.disable()
     buf = io.StringIO()
     stats = pstats.Stats(prof, stream=buf)
@@ -150,6 +158,13 @@ def main(argv: list[str] | None = None) -> int:
         "--resolution", type=float, default=None, help="likelihood image scale (default: auto, ~140 px focal)"
     )
     ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="a FilterParams field for every run, e.g. move_fits=2 (repeatable; int, float, bool, None)",
+    )
     ap.add_argument("--synthetic", type=int, default=0, help="also N synthetic scenes (seed 0..N-1; needs open3d)")
     ap.add_argument("--profile", action="store_true", help="profile the first timed run (its seconds are inflated)")
     ap.add_argument(
@@ -166,6 +181,9 @@ def main(argv: list[str] | None = None) -> int:
         help="A/B: launch every batch at its own size (a CUDA graph per size, as before perception.graphs)",
     )
     args = ap.parse_args(argv)
+    from bench.pose_v2 import parse_options
+
+    options = parse_options(args.option)
     if args.unpadded:
         from goalscene.perception import icp, likelihood
 
@@ -206,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
     run_one(f0, names0, meshes0, args.device, 20, 4, args.resolution, 0)  # warm-up: compile, capture
 
     machine = _machine(args.device)
-    print(f"# bench.pose on {machine}, device {args.device}")
+    print(f"# bench.pose on {machine}, device {args.device}" + (f", options {options}" if options else ""))
     results = []
     for label, frame in frames:
         names = list(frame.ground_truth)
@@ -214,8 +232,8 @@ def main(argv: list[str] | None = None) -> int:
         for P, N in configs:
             for seed in range(args.seeds if label == label0 else 1):
                 if args.profile and not results:
-                    print(_profile(frame, names, meshes, args.device, P, N, args.resolution, seed))
-                r = run_one(frame, names, meshes, args.device, P, N, args.resolution, seed)
+                    print(_profile(frame, names, meshes, args.device, P, N, args.resolution, seed, options))
+                r = run_one(frame, names, meshes, args.device, P, N, args.resolution, seed, options)
                 r["frame"] = label
                 results.append(r)
                 errs = " ".join(f"{n}={e:.1f}" for n, e in r["add_s_mm"].items())
