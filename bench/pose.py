@@ -127,7 +127,7 @@ def _profile(frame, names, meshes, device, particles, iterations, resolution, se
     prof.disable()
     buf = io.StringIO()
     stats = pstats.Stats(prof, stream=buf)
-    stats.sort_stats("cumulative").print_stats(r"perception|warp.*(launch|synchronize|Mesh|zeros|array)", 50)
+    stats.sort_stats("cumulative").print_stats(r"perception|warp.*(launch|synchronize|capture|Mesh|zeros|array)", 50)
     stats.sort_stats("tottime").print_stats(25)  # where the host's own seconds go
     text = f"# profile of {particles}x{iterations} seed {seed} on {device}\n" + buf.getvalue()
     if os.environ.get("OUT"):
