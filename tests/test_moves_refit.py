@@ -199,13 +199,14 @@ def test_misfits_that_gain_nothing_are_searched_again_once_with_their_occupants(
     assert _rounds(pf, gt, monkeypatch, [[0.1, 0.2, 1.0]], [0.0], occupants=()) == [[0, 1]]
 
 
-def test_after_a_gain_a_single_misfit_is_searched_again(scene, monkeypatch):
-    """The first round needs two misfits (one alone is leave-one-out's), a later one, after the
-    scene changed, one."""
+def test_a_single_misfit_is_searched_again_first_and_after_a_gain(scene, monkeypatch):
+    """One misfit is a group of its own, in the first round (then widened with its occupants when
+    it gains nothing) and after a gain; no misfit, no group."""
     gt, pf = scene
     got = _rounds(pf, gt, monkeypatch, [[0.1, 0.2, 1.0], [0.1, 1.0, 1.0], [1.0, 1.0, 1.0]], [1.0, 1.0])
     assert got == [[0, 1], [0]]
-    assert _rounds(pf, gt, monkeypatch, [[0.1, 1.0, 1.0]], []) == []
+    assert _rounds(pf, gt, monkeypatch, [[0.1, 1.0, 1.0]], [0.0, 0.0]) == [[0], [0, 2]]
+    assert _rounds(pf, gt, monkeypatch, [[1.0, 1.0, 1.0]], []) == []
 
 
 def test_a_refit_group_also_scores_each_member_kept_where_it_is(scene, monkeypatch):

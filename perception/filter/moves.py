@@ -310,7 +310,7 @@ REFIT_PLACES = {1: 8, 2: 6, 3: 5, 4: 4, 5: 3}  # per group size, the places sear
 
 def refit(pf: ParticleFilter, best: Hypothesis, rounds: int = 2) -> Hypothesis:
     """The misfits placed again together: the objects whose shown pixels the readings bear out
-    less than `params.refit_below` (`fit_shares`; two or more, at most `MAX_REFIT`, the worst)
+    less than `params.refit_below` (`fit_shares`; one or more, at most `MAX_REFIT`, the worst)
     taken out at once, each searched by the multi-start with the others in place
     (`ParticleFilter.multistarts`) and its best distinct places kept (`_distinct_places`); then
     every combination of one place per misfit (or its present pose) scored as a whole scene, the
@@ -337,14 +337,14 @@ def _refit_rounds(pf: ParticleFilter, best: Hypothesis, rounds: int) -> Hypothes
     is tried once more with their occupants (`_occupants`) in the group."""
     p = pf.params
     widened = False
-    for n in range(rounds):
+    for _ in range(rounds):
         shares = fit_shares(pf, best.poses)
         if shares is None:
             return best
         live = ~parked(best.poses[None])[0]
         group = [int(k) for k in np.argsort(shares[1], kind="stable") if shares[1][k] < p.refit_below and live[k]]
         group = sorted(group[:MAX_REFIT])
-        if len(group) < (2 if n == 0 else 1):  # one misfit alone: leave-one-out's, unless the scene changed since
+        if not group:  # a misfit alone too: leave-one-out's search is particles, this one the multi-start's fits
             return best
         before = best.score
         best = _refit_group(pf, best, group)
