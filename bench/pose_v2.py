@@ -100,6 +100,16 @@ def parse_options(items: list[str]) -> dict[str, object]:
     return out
 
 
+def _write(args: argparse.Namespace, rows: list[dict]) -> str:
+    """The table of `rows`, also written with them to $OUT/pose_v2.json where OUT is set."""
+    text = table(rows)
+    if os.environ.get("OUT"):
+        out = Path(os.environ["OUT"]) / "pose_v2.json"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps({"args": {k: str(v) for k, v in vars(args).items()}, "rows": rows, "table": text}))
+    return text
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", type=int, default=10, help="v2 scenes to generate (default 10)")
@@ -178,12 +188,8 @@ def main(argv: list[str] | None = None) -> int:
             )
         ok = sum(r["ok"] for r in errs)
         print(f"{name:34s} {ok}/{len(errs)} < 1 cm  {seconds:7.1f} s", flush=True)
-    text = table(rows)
-    print(text)
-    if os.environ.get("OUT"):
-        out = Path(os.environ["OUT"]) / "pose_v2.json"
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps({"args": {k: str(v) for k, v in vars(args).items()}, "rows": rows, "table": text}))
+        _write(args, rows)  # after every scene: a run cut off by a time limit keeps what it measured
+    print(_write(args, rows))
     tmp.cleanup()
     return 0
 
