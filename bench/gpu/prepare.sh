@@ -6,7 +6,8 @@
 #
 # Then two device calls, back to back:
 #   1. carry [".gpu/a"], command `bash .gpu/a/stage.sh`
-#   2. carry [".gpu/b", ".gpu/ycbv", ".gpu/synth20.tar.xz"], command `bash bench/gpu/run.sh [STEP...]`
+#   2. carry [".gpu/b", ".gpu/ycbv", ".gpu/synth20.tar.xz"] (and ".gpu/v2.tar.xz" for the v2 steps; 64 MiB in
+#      all with the working tree), command `bash bench/gpu/run.sh [STEP...]`, e.g. `defaults v2`
 #   (then more calls of run.sh with other steps while the machine is warm: each installs in seconds)
 set -euo pipefail
 cd "$(git rev-parse --show-toplevel)"
@@ -17,4 +18,9 @@ if [[ ! -f .gpu/synth20.tar.xz ]]; then
   .venv/bin/python -m bench.pose --synthetic 20 --write-synthetic .gpu/synth20 >/dev/null
   tar cJf .gpu/synth20.tar.xz -C .gpu/synth20 .
 fi
-du -sh .gpu/a .gpu/b .gpu/ycbv .gpu/synth20.tar.xz
+if [[ ! -f .gpu/v2.tar.xz ]]; then  # the v2 benchmark's 20 scenes (run.sh's v2 and v2ab steps)
+  rm -rf .gpu/v2
+  .venv/bin/python -m bench.pose_v2 --scenes 20 --ycb-models data/ycbv/models --write-frames .gpu/v2 >/dev/null
+  tar cJf .gpu/v2.tar.xz -C .gpu v2 && rm -rf .gpu/v2
+fi
+du -sh .gpu/a .gpu/b .gpu/ycbv .gpu/synth20.tar.xz .gpu/v2.tar.xz
