@@ -52,6 +52,7 @@ import warp as wp
 
 from goalscene.domain.errors import UnknownChoiceError, choices_message
 from goalscene.domain.types import CameraIntrinsics
+from goalscene.perception.cpu_launch import cpu_pool, cpu_spans, usable_cores
 from goalscene.perception.graphs import padded_size
 from goalscene.perception.kernels import likelihood as kernels
 from goalscene.perception.kernels import shared as shared_kernels
@@ -124,7 +125,8 @@ class SceneLikelihood:
     threads_per_particle: ROI walkers per particle (default 512 on CUDA, 1 on the CPU); use_graph:
     capture each iteration in a CUDA graph (CUDA only); pixel_stride: score every s-th pixel;
     pad_batches: launch padded batch sizes (`perception.graphs.padded_size`, default: with graphs),
-    so that a few graphs serve every particle count.
+    so that a few graphs serve every particle count; cpu_threads: on the CPU, the "roi" scoring
+    pass split over this many threads (`perception.cpu_launch`; default: every usable core).
     """
 
     def __init__(
@@ -144,6 +146,7 @@ class SceneLikelihood:
         use_graph: bool = True,
         pixel_stride: int = 1,
         pad_batches: bool | None = None,
+        cpu_threads: int | None = None,
     ) -> None:
         if strategy not in STRATEGIES:
             raise UnknownChoiceError(choices_message("likelihood strategy", strategy, STRATEGIES))
@@ -171,6 +174,7 @@ class SceneLikelihood:
         self.object_names = r.object_names
         self.max_particles = r.max_particles
         self.threads = int(threads_per_particle or (512 if dev.is_cuda else 1))
+        self.cpu_threads = usable_cores() if cpu_threads is None else max(1, int(cpu_threads))
         self.use_graph = bool(use_graph and dev.is_cuda)
         self.pad_batches = self.use_graph if pad_batches is None else bool(pad_batches)
         H, W = intrinsics.height, intrinsics.width
@@ -262,27 +266,42 @@ class SceneLikelihood:
             self._launch_naive(P)
 
     def _launch_roi(self, P: int) -> None:
+        """`kernels.score_roi` over particles 0..P-1; on the CPU in `cpu_spans(P)` slices, one
+        launch per core at once (Warp's CPU kernels run on one thread and release the GIL; each
+        particle's sum is accumulated in the same order either way, so the scores are the same)."""
         r = self.renderer
-        wp.launch(
-            kernels.score_roi,
-            dim=(P, self.threads),
-            inputs=[
-                r.mesh_ids,
-                r.R_object_camera,
-                r.origin_object,
-                r.boxes,
-                r.roi,
-                *r.static_args,
-                *r.camera_args,
-                self._obs_depth,
-                self._obs_normals,
-                self._background,
-                *self._score_consts,
-                self.threads,
-            ],
-            outputs=[self._acc],
-            device=self.device,
-        )
+
+        def launch(lo: int, hi: int) -> None:
+            def part(a: wp.array) -> wp.array:  # the whole arrays for one launch (as a CUDA graph captures)
+                return a if (lo, hi) == (0, P) else a[lo:hi]
+
+            wp.launch(
+                kernels.score_roi,
+                dim=(hi - lo, self.threads),
+                inputs=[
+                    r.mesh_ids,
+                    part(r.R_object_camera),
+                    part(r.origin_object),
+                    part(r.boxes),
+                    part(r.roi),
+                    *r.static_args,
+                    *r.camera_args,
+                    self._obs_depth,
+                    self._obs_normals,
+                    self._background,
+                    *self._score_consts,
+                    self.threads,
+                ],
+                outputs=[part(self._acc)],
+                device=self.device,
+            )
+
+        spans = cpu_spans(P, self.cpu_threads) if not self.device.is_cuda else [(0, P)]
+        if len(spans) == 1:
+            launch(0, P)
+        else:
+            for f in [cpu_pool(self.cpu_threads).submit(launch, lo, hi) for lo, hi in spans]:
+                f.result()
 
     def _launch_raster(self, P: int) -> None:
         r = self.renderer

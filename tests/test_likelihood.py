@@ -15,6 +15,7 @@ from helpers import (
 )
 
 from goalscene.domain.errors import ObservationError, UnknownChoiceError
+from goalscene.perception.cpu_launch import MIN_PER_SLICE, cpu_spans
 from goalscene.perception.likelihood import LikelihoodParams, SceneLikelihood
 from goalscene.perception.models import ModelLibrary
 
@@ -135,6 +136,29 @@ def test_padded_batches_give_the_unpadded_answers(library, meshes, strategy) -> 
         plain, padded = (lik.evaluate(T[:P]).log_weight for lik in liks)
         assert padded.shape == (P,)
         np.testing.assert_allclose(padded, plain, rtol=1e-9)
+
+
+def test_the_cpu_scoring_pass_split_over_threads_gives_the_same_scores(library, meshes) -> None:
+    """The "roi" pass launched in slices from several threads (uneven slices, one slice for a
+    small batch) gives every particle exactly the score of one launch."""
+    names, Ts, (obs_d, obs_n), T = _observed_scene(library, meshes, 11, 22)
+    liks = [SceneLikelihood(library, names, INTRINSICS, 22, T_camera_support=Ts, cpu_threads=n) for n in (1, 3)]
+    for lik in liks:
+        lik.set_observation(obs_d, obs_n)
+    for P in (22, 5):
+        one, split = (lik.evaluate(T[:P]) for lik in liks)
+        np.testing.assert_array_equal(split.d1, one.d1)
+        np.testing.assert_array_equal(split.d2, one.d2)
+    assert cpu_spans(22, 3) == [(0, 7), (7, 14), (14, 22)]
+
+
+@pytest.mark.parametrize("n,threads", [(0, 2), (3, 8), (9, 2), (40, 2), (41, 3), (100, 16)])
+def test_cpu_spans_cover_the_batch_in_order(n, threads) -> None:
+    spans = cpu_spans(n, threads)
+    assert spans[0][0] == 0 and spans[-1][1] == n
+    assert all(a[1] == b[0] for a, b in zip(spans, spans[1:]))
+    assert 1 <= len(spans) <= threads
+    assert len(spans) == 1 or min(hi - lo for lo, hi in spans) >= MIN_PER_SLICE
 
 
 def test_observation_changes_the_score(library, meshes) -> None:
