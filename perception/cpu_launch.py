@@ -27,7 +27,12 @@ def cpu_spans(n: int, threads: int) -> list[tuple[int, int]]:
     return [(bounds[i], bounds[i + 1]) for i in range(parts)]
 
 
-@cache
 def cpu_pool(threads: int) -> ThreadPoolExecutor:
-    """A process-wide pool of `threads` launch threads (made once per size)."""
+    """A process-wide pool of `threads` launch threads (made once per size and process: a forked
+    child, such as the planner's supervised one, has none of its parent's threads)."""
+    return _pool(os.getpid(), int(threads))
+
+
+@cache
+def _pool(pid: int, threads: int) -> ThreadPoolExecutor:
     return ThreadPoolExecutor(max_workers=threads, thread_name_prefix="warp-cpu")

@@ -378,3 +378,26 @@ def test_cuda_graphs_with_padded_batches_match_the_cpu(library, meshes, strategy
         # of one pixel's worst cost), and a -650.5 one 0.22 apart (3e-4: rtol) on an H100 and an H200.
         # Hypotheses differ by tens to hundreds, so this still catches a wrong pixel or a wrong batch row.
         np.testing.assert_allclose(gpu.evaluate(T[:P]).log_weight, cpu.evaluate(T[:P]).log_weight, rtol=1e-3, atol=1e-2)
+
+
+def test_a_forked_child_gets_its_own_launch_pool() -> None:
+    """The pool's threads do not survive a fork: a child scoring on the CPU makes its own."""
+    import os
+
+    from goalscene.perception.cpu_launch import cpu_pool
+
+    parent = cpu_pool(2)
+    assert parent.submit(lambda: 1).result() == 1 and cpu_pool(2) is parent
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: a fresh pool that runs work; it never returns into pytest
+        ok = False
+        try:
+            ok = cpu_pool(2) is not parent and cpu_pool(2).submit(lambda: 2).result(timeout=10) == 2
+        finally:
+            os.write(write, b"1" if ok else b"0")
+            os._exit(0)
+    os.close(write)
+    got = os.read(read, 1)
+    os.waitpid(pid, 0)
+    assert got == b"1"
