@@ -270,10 +270,12 @@ class SceneLikelihood:
         launch per core at once (Warp's CPU kernels run on one thread and release the GIL; each
         particle's sum is accumulated in the same order either way, so the scores are the same)."""
         r = self.renderer
+        spans = [(0, P)] if self.device.is_cuda else cpu_spans(P, self.cpu_threads)
+        whole = len(spans) == 1  # one launch of the whole arrays (what a CUDA graph captures)
 
         def launch(lo: int, hi: int) -> None:
-            def part(a: wp.array) -> wp.array:  # the whole arrays for one launch (as a CUDA graph captures)
-                return a if (lo, hi) == (0, P) else a[lo:hi]
+            def part(a: wp.array) -> wp.array:
+                return a if whole else a[lo:hi]
 
             wp.launch(
                 kernels.score_roi,
@@ -296,8 +298,7 @@ class SceneLikelihood:
                 device=self.device,
             )
 
-        spans = cpu_spans(P, self.cpu_threads) if not self.device.is_cuda else [(0, P)]
-        if len(spans) == 1:
+        if whole:
             launch(0, P)
         else:
             for f in [cpu_pool(self.cpu_threads).submit(launch, lo, hi) for lo, hi in spans]:
