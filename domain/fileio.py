@@ -1,13 +1,46 @@
-"""Files written safely: folders created with a one-line error for what blocks them, and atomic
-writes (a temporary file beside the target, renamed over it), so a failed write loses nothing."""
+"""Files read and written safely: text read with a size limit and a one-line error for what is in
+the way, folders created with a one-line error for what blocks them, and atomic writes (a
+temporary file beside the target, renamed over it), so a failed write loses nothing; several
+files of one result are written all or none (`atomic_write_all`)."""
 
 from __future__ import annotations
 
 import os
+import stat
 import tempfile
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from goalscene.domain.errors import InputFileError
+
+MAX_TEXT_BYTES = 64 * 1024 * 1024  # a text input (PDDL, TOML, JSON, a plan) larger than this is refused
+
+Writer = Callable[[Path], object]
+"""Writes a file's contents to the path it is given (a temporary file beside the target)."""
+
+
+def read_text(path: str | os.PathLike, limit: int = MAX_TEXT_BYTES) -> str:
+    """The UTF-8 text of the regular file `path`, at most `limit` bytes; InputFileError (exit 3)
+    saying why not: missing, a folder or a device (/dev/zero is never read), too large, not UTF-8,
+    or what the system says."""
+    path = Path(path)
+    try:
+        info = path.stat()
+        if not stat.S_ISREG(info.st_mode):
+            kind = "a folder" if stat.S_ISDIR(info.st_mode) else "not a regular file"
+            raise InputFileError(f"{path}: {kind}, not a file to read")
+        with path.open("rb") as f:
+            data = f.read(limit + 1)
+    except FileNotFoundError:
+        raise InputFileError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise InputFileError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    if len(data) > limit:
+        raise InputFileError(f"{path}: larger than the {limit // 2**20} MiB limit for a text file")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputFileError(f"{path}: not UTF-8 text (byte {exc.start})") from None
 
 
 def make_folder(folder: str | os.PathLike, what: str = "cannot create a folder") -> Path:
@@ -25,16 +58,68 @@ def make_folder(folder: str | os.PathLike, what: str = "cannot create a folder")
     return folder
 
 
-def atomic_write(path: str | os.PathLike, write) -> None:
-    """Call `write(tmp)` on a temporary file beside `path`, then rename it over `path`: a failed
-    write leaves whatever was at `path` untouched."""
+def check_writable(path: str | os.PathLike) -> Path:
+    """`path` as a file to write, or InputFileError (exit 3): no file name, or a folder there.
+    Nothing is created; call it before the work whose result goes there."""
     path = Path(path)
-    make_folder(path.parent, f"cannot write {path}")
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix or ".tmp")
-    os.close(fd)
+    if not path.name or path.name in (".", ".."):
+        raise InputFileError(f"cannot write {str(path)!r}: not a file name")
+    if path.is_dir():
+        raise InputFileError(f"cannot write {path}: it is a folder")
+    return path
+
+
+def atomic_write(path: str | os.PathLike, write: Writer) -> None:
+    """Call `write(tmp)` on a temporary file beside `path`, then rename it over `path`: a failed
+    write leaves whatever was at `path` untouched (InputFileError for what the system refuses)."""
+    atomic_write_all([(path, write)])
+
+
+def atomic_write_all(files: Sequence[tuple[str | os.PathLike, Writer]]) -> None:
+    """Write every (path, write) of one result, all or none: each to a temporary file beside its
+    path first, then each renamed over its path, the files already there put back if a rename
+    fails. A failure before the renames (a folder in the way, no permission, `write` raising)
+    leaves every path as it was."""
+    targets = [check_writable(p) for p, _ in files]
+    if len(set(targets)) != len(targets):
+        raise ValueError(f"one file given twice among {[str(t) for t in targets]}")
+    temps: list[Path] = []
     try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        for path, (_, write) in zip(targets, files):
+            make_folder(path.parent, f"cannot write {path}")
+            try:
+                fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix or ".tmp")
+            except OSError as exc:
+                raise InputFileError(f"cannot write {path}: {exc.strerror or exc}") from None
+            os.close(fd)
+            temps.append(Path(name))
+            write(temps[-1])
+        _rename_all(temps, targets)
+    finally:
+        for tmp in temps:
+            tmp.unlink(missing_ok=True)
+
+
+def _rename_all(temps: list[Path], targets: list[Path]) -> None:
+    """Each temp renamed over its target; on a failure, the targets already replaced get their
+    former files back (kept aside as `.old` temps until all renames are done)."""
+    done: list[tuple[Path, Path | None]] = []  # (target, its former file set aside, or None: none)
+    try:
+        for tmp, path in zip(temps, targets):
+            old = None
+            if path.exists() and len(targets) > 1:
+                old = path.with_name(f".{path.name}.{os.getpid()}.old")
+                os.replace(path, old)
+            done.append((path, old))
+            os.replace(tmp, path)
+    except OSError as exc:
+        failed = path
+        for replaced, old in reversed(done):
+            if old is not None:
+                os.replace(old, replaced)
+            else:
+                replaced.unlink(missing_ok=True)
+        raise InputFileError(f"cannot write {failed}: {exc.strerror or exc}") from None
+    for _, old in done:
+        if old is not None:
+            old.unlink(missing_ok=True)

@@ -14,19 +14,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
 
-from goalscene.domain.errors import InputFileError, PDDLSyntaxError, UnknownObjectError, choices_message
+from goalscene.domain import fileio
+from goalscene.domain.errors import PDDLSyntaxError, UnknownObjectError, choices_message
 
 SExpr = str | list  # a token, or a list of s-expressions
 
 
 def read_text(path: Path) -> str:
-    """The text of `path`, or InputFileError saying why it cannot be read."""
-    try:
-        return Path(path).read_text()
-    except FileNotFoundError:
-        raise InputFileError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputFileError(f"{path}: cannot read: {exc}") from None
+    """The text of `path`, or InputFileError saying why it cannot be read (`fileio.read_text`)."""
+    return fileio.read_text(path)
 
 
 def parse_sexpr(text: str, source: str = "<text>", lines_out: dict[int, int] | None = None) -> list:

@@ -43,11 +43,21 @@ def finite_floats(value, n: int, where: str) -> tuple[float, ...]:
     return tuple(float(v) for v in value)
 
 
+MAX_SIZE = 100.0  # [m] the largest size or coordinate a scene may give (beyond it, numbers overflow)
+
+
+def bounded(values: tuple[float, ...], where: str) -> tuple[float, ...]:
+    """`values` unless one is beyond +-MAX_SIZE (SceneFormatError)."""
+    if max(abs(v) for v in values) > MAX_SIZE:
+        raise SceneFormatError(f"{where}: {list(values)} goes beyond the {MAX_SIZE:g} m a scene may span")
+    return values
+
+
 def pose_entry(entry: Mapping, where: str) -> Pose:
     """The pose of an entry with `xyz` [m] (required) and `rpy` [rad] (default zeros)."""
     if "xyz" not in entry:
         raise SceneFormatError(f"{where}: field 'xyz' is missing")
-    xyz = finite_floats(entry["xyz"], 3, f"{where}.xyz")
+    xyz = bounded(finite_floats(entry["xyz"], 3, f"{where}.xyz"), f"{where}.xyz")
     rpy = finite_floats(entry.get("rpy", [0.0, 0.0, 0.0]), 3, f"{where}.rpy")
     return Pose.from_xyz_rpy(xyz, rpy)
 
@@ -69,7 +79,7 @@ def container_entry(kind: str, value, where: str) -> Geometry:
         if key not in value:
             raise SceneFormatError(f"{where}.{kind}: field '{key}' is missing")
         raw = value[key] if n > 1 else [value[key]]
-        size += finite_floats(raw, n, f"{where}.{kind}.{key}")
+        size += bounded(finite_floats(raw, n, f"{where}.{kind}.{key}"), f"{where}.{kind}.{key}")
     try:
         return Geometry(ShapeKind(kind), tuple(size))
     except ValueError as exc:
@@ -91,7 +101,7 @@ def geometry_entry(entry: Mapping, base: Path, where: str) -> Geometry:
         if not mesh.is_file():
             raise SceneFormatError(f"{where}.mesh: no such mesh file {mesh}")
         return Geometry(ShapeKind.MESH, (), mesh)
-    size = finite_floats(value, _SHAPES[kind], f"{where}.{kind}")
+    size = bounded(finite_floats(value, _SHAPES[kind], f"{where}.{kind}"), f"{where}.{kind}")
     if min(size) <= 0:
         raise SceneFormatError(f"{where}.{kind}: sizes must be positive, got {list(size)}")
     return Geometry(kind, size)
@@ -122,7 +132,7 @@ def slot_entries(table: Mapping, where: str) -> tuple[dict[str, Pose], dict[str,
         check_keys(entry, {"xyz", "rpy", "size"}, at)
         poses[name] = pose_entry(entry, at)
         if "size" in entry:
-            x, y = finite_floats(entry["size"], 2, f"{at}.size")
+            x, y = bounded(finite_floats(entry["size"], 2, f"{at}.size"), f"{at}.size")
             if min(x, y) <= 0:
                 raise SceneFormatError(f"{at}.size: sizes must be positive, got {[x, y]}")
             sizes[name] = (x, y)

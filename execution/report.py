@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -47,13 +48,36 @@ def _jsonable(x):
     return x
 
 
+PREVIOUS_RUN = ".previous-run"  # an earlier run's files, set aside until this run's result is written
+
+
+def _run_entries(root: Path) -> list[Path]:
+    """The files and folders of a run in `root` (the module docstring's), not anything else there."""
+    return sorted(p for p in root.iterdir() if p.name in _RUN_NAMES or p.name.startswith("step-"))
+
+
+_RUN_NAMES = ("run.json", "report.png", "plans", "models")
+
+
 class RunFolder:
-    """Writes a run's files under `root` as the loop goes (see the module docstring)."""
+    """Writes a run's files under `root` as the loop goes (see the module docstring). A folder
+    holds one run: an earlier run's files there are set aside in `root/.previous-run` and removed
+    once this run's result is written (`write_result`), or put back if it stops before that
+    (`abandon`), so a run cut short by an error loses nothing of the one before."""
 
     def __init__(self, root: str | Path) -> None:
         from goalscene.perception.frames import make_folder
 
         self.root = make_folder(root, "cannot create the run folder")
+        stash = self.root / PREVIOUS_RUN
+        if stash.is_dir():  # a run killed before its result: the stash holds the last finished one
+            self._remove_run()
+        else:
+            earlier = _run_entries(self.root)
+            if earlier:
+                stash.mkdir()
+                for p in earlier:
+                    p.rename(stash / p.name)
         self._models: dict[str, Path] = {}
         self.views: list[dict] = []  # per observation: step, observed and estimated depth, facts
         self.grasps: list[dict] = []  # per pick: step, object, grasp point and approach (world)
@@ -150,9 +174,28 @@ class RunFolder:
         (d / f"plan-{index}.txt").write_text(plan.to_text())
 
     def write_result(self, result) -> None:
+        """run.json and report.png (where anything was observed), then the earlier run's files go."""
         (self.root / "run.json").write_text(json.dumps(_jsonable(result), indent=1))
         if self.views:
             write_report_png(self.root / "report.png", result, self.views, self.grasps)
+        shutil.rmtree(self.root / PREVIOUS_RUN, ignore_errors=True)
+
+    def abandon(self) -> None:
+        """This run's files removed and the earlier run's put back (a run stopped before its result)."""
+        stash = self.root / PREVIOUS_RUN
+        if not stash.is_dir():
+            return
+        self._remove_run()
+        for p in stash.iterdir():
+            p.rename(self.root / p.name)
+        stash.rmdir()
+
+    def _remove_run(self) -> None:
+        for p in _run_entries(self.root):
+            if p.is_dir():
+                shutil.rmtree(p)
+            else:
+                p.unlink()
 
 
 def _render_belief(belief: Scene, frame: Frame, scale: float) -> np.ndarray:

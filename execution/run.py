@@ -128,6 +128,7 @@ def run_scene(
             step_dir = Path(tempfile.mkdtemp(dir=scratch.name))
         return ground_step(belief, scene, holding, step_dir)
 
+    folder = RunFolder(out) if out is not None else None
     loop = Loop(
         goal_scene,
         sim,
@@ -138,13 +139,17 @@ def run_scene(
         plan=plan_step,
         settings=settings,
         truth=sim.true_scene,
-        out=RunFolder(out) if out is not None else None,
+        out=folder,
         progress=progress,
         after_action=None if after_action is None else (lambda step: after_action(sim, step)),
         retry_estimator=larger_budget(est),
     )
     try:
         return loop.run(seed)
+    except BaseException:  # stopped before its result (an error, Ctrl-C): the earlier run comes back
+        if folder is not None:
+            folder.abandon()
+        raise
     finally:
         if scratch is not None:
             scratch.cleanup()

@@ -14,10 +14,14 @@ import contextlib
 import importlib
 import io
 import json
+import os
 import sys
 
 from goalscene import __version__
-from goalscene.domain.errors import GoalsceneError
+from goalscene.domain.errors import GoalsceneError, InputFileError
+
+INTERNAL_ERROR = 70  # sysexits' EX_SOFTWARE: an exception no check turned into a GoalsceneError
+OUT_OF_MEMORY = 71
 
 # The stages' `commands` modules, in the order their subcommands are listed in `--help`.
 COMMAND_MODULES = (
@@ -75,6 +79,21 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("goalscene: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:  # a file-system refusal no check foresaw: still the input file's problem
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"goalscene: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return InputFileError.exit_code
+    except MemoryError:
+        print("goalscene: error: out of memory (a smaller budget or image may fit)", file=sys.stderr)
+        return OUT_OF_MEMORY
+    except Exception as exc:  # a bug: one line, and the traceback only when asked for
+        if os.environ.get("GOALSCENE_TRACEBACK"):
+            raise
+        print(
+            f"goalscene: error: internal error, {type(exc).__name__}: {exc} (a bug; GOALSCENE_TRACEBACK=1 shows where)",
+            file=sys.stderr,
+        )
+        return INTERNAL_ERROR
 
 
 if __name__ == "__main__":

@@ -93,14 +93,13 @@ def load_world(arg: str, models: Path | None):
     if path.suffix == ".json":
         if models is None:
             raise UsageError("an estimate needs --models DIR (the folder of its objects' meshes)")
+        from goalscene.domain.fileio import read_text
         from goalscene.domain.types import ObjectRole
         from goalscene.grasping.world import facing_robot, lowest_and_footprint, scene_from_estimate
         from goalscene.perception.plugin import estimate_from_dict
 
         try:
-            estimate = estimate_from_dict(json.loads(path.read_text()))
-        except FileNotFoundError:
-            raise InputFileError(f"{path}: no such file") from None
+            estimate = estimate_from_dict(json.loads(read_text(path)), source=str(path))
         except json.JSONDecodeError as exc:
             raise SceneFormatError(f"{path}: not valid JSON: {exc}") from None
         if not estimate.objects:
@@ -211,6 +210,7 @@ def cmd_grasps(args) -> int:
     import numpy as np
 
     from goalscene.domain.errors import GraspError, UnknownObjectError, UsageError, choices_message
+    from goalscene.domain.fileio import check_writable
     from goalscene.domain.types import Scene
     from goalscene.grasping import first_feasible, rank_grasps, world_checker
     from goalscene.grasping.figure import write_figure
@@ -221,6 +221,7 @@ def cmd_grasps(args) -> int:
         raise UsageError(f"--last {args.last} contradicts --gone {args.last}: an object taken away is not picked last")
     cache = cache_dir(args)
     if args.png is not None:  # checked before the ranking, not after it
+        check_writable(args.png)
         make_folder(args.png.parent, f"cannot write {args.png}")
     scene, T_wb, hand_picked, label, default_png, note = load_world(args.input, args.models)
     for n in [*(args.object or []), *args.gone, *([args.last] if args.last else [])]:

@@ -82,7 +82,9 @@ class BopScene:
             raw = load_json(info_path)
             if not isinstance(raw, dict) or not all(isinstance(v, list) for v in raw.values()):
                 raise SceneFormatError(f"{info_path}: must map image ids to lists")
-            info = {int(k): v for k, v in raw.items()}
+            info = {image_key(k, info_path): v for k, v in raw.items()}
+        for k in cams:
+            image_key(k, scene_dir / "scene_camera.json")
         return cls(scene_dir, models, cams, poses, info)
 
     @property
@@ -96,10 +98,15 @@ class BopScene:
         if key not in self.cameras:
             raise SceneFormatError(f"{cw}: no entry for image {key}")
         cam = self.cameras[key]
-        K = np.array(get_field(cam, "cam_K", f"{cw}[{key}]"), dtype=np.float64)
-        if K.size != 9:
-            raise SceneFormatError(f"{cw}[{key}]: field 'cam_K' must have 9 numbers")
+        try:
+            K = np.array(get_field(cam, "cam_K", f"{cw}[{key}]"), dtype=np.float64)
+        except (TypeError, ValueError):
+            K = np.zeros(0)
+        if K.size != 9 or not np.all(np.isfinite(K)):
+            raise SceneFormatError(f"{cw}[{key}]: field 'cam_K' must be 9 finite numbers")
         K = K.reshape(3, 3)
+        if not (K[0, 0] > 0 and K[1, 1] > 0):
+            raise SceneFormatError(f"{cw}[{key}]: field 'cam_K' needs positive focal lengths, got {K[0, 0]}, {K[1, 1]}")
         scale_mm = get_number(cam, "depth_scale", f"{cw}[{key}]")
         depth_path = self.scene_dir / "depth" / f"{int(image_id):06d}.png"
         if not depth_path.is_file():
@@ -120,7 +127,18 @@ class BopScene:
             if i < len(entries):
                 infos[name] = _object_info(entries[i], w, h, f"{self.scene_dir / 'scene_gt_info.json'}[{key}][{i}]")
         scales = dict.fromkeys(paths, 0.001)
-        return Frame(depth, intrinsics, None, gt, paths, scales, source=f"{self.scene_dir}#{key}", object_info=infos)
+        files = (self.scene_dir / "scene_camera.json", self.scene_dir / "scene_gt.json", depth_path)
+        return Frame(
+            depth,
+            intrinsics,
+            None,
+            gt,
+            paths,
+            scales,
+            source=f"{self.scene_dir}#{key}",
+            object_info=infos,
+            input_files=(*files, self.scene_dir / "scene_gt_info.json"),
+        )
 
     def with_models(self, frame: Frame, targets: dict[int, int]) -> Frame:
         """`frame` with a model path for every target instance (obj_id -> count) it lacks (a split
@@ -141,7 +159,19 @@ class BopScene:
             scales,
             frame.source,
             dict(frame.object_info),
+            frame.input_files,
         )
+
+
+def image_key(key: str, path: Path | str) -> int:
+    """A BOP file's image id key ("12") as an int; SceneFormatError naming `path` if it is not one."""
+    try:
+        value = int(key)
+    except ValueError:
+        raise SceneFormatError(f"{path}: image id {key!r} is not an integer") from None
+    if value < 0:
+        raise SceneFormatError(f"{path}: image id {key!r} is negative")
+    return value
 
 
 def _read_scene_gt(path: Path) -> dict[int, list[tuple[int, Pose]]]:
@@ -174,7 +204,7 @@ def _read_scene_gt(path: Path) -> dict[int, list[tuple[int, Pose]]]:
             if err > 1e-9:
                 errors.append(err)
             poses.append((obj_id, Pose.from_rt(R, t.reshape(3) / 1000.0)))
-        out[int(key)] = poses
+        out[image_key(key, path)] = poses
     note_projected(str(path), len(errors), max(errors, default=0.0))
     return out
 
@@ -187,11 +217,17 @@ def _object_info(entry, width: int, height: int, where: str) -> ObjectInfo:
     if vis is not None and (isinstance(vis, bool) or not isinstance(vis, (int, float)) or not 0 <= vis <= 1):
         raise SceneFormatError(f"{where}: field 'visib_fract' must be a number in [0, 1], got {vis!r}")
     px = entry.get("px_count_visib")
+    if px is not None and (isinstance(px, bool) or not isinstance(px, (int, float)) or not 0 <= px < 2**31):
+        raise SceneFormatError(f"{where}: field 'px_count_visib' must be a pixel count, got {px!r}")
     truncated = False
     bbox = entry.get("bbox_obj")
     if bbox is not None:
-        if not isinstance(bbox, list) or len(bbox) != 4:
-            raise SceneFormatError(f"{where}: field 'bbox_obj' must be [x, y, w, h]")
+        if (
+            not isinstance(bbox, list)
+            or len(bbox) != 4
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in bbox)
+        ):
+            raise SceneFormatError(f"{where}: field 'bbox_obj' must be [x, y, w, h], numbers")
         x, y, bw, bh = bbox
         truncated = bool(bw > 0 and bh > 0 and (x < 0 or y < 0 or x + bw > width or y + bh > height))
     return ObjectInfo(None if vis is None else float(vis), truncated, None if px is None else int(px))
@@ -281,16 +317,18 @@ def read_targets(path: str | os.PathLike) -> list[ImageTargets]:
     """A BOP targets file (``test_targets_bop19.json``) grouped by image, in file order."""
     path = Path(path)
     raw = load_json(path)
-    if not isinstance(raw, list):
-        raise SceneFormatError(f"{path}: must be a list of targets")
+    if not isinstance(raw, list) or not raw:
+        raise SceneFormatError(f"{path}: must be a non-empty list of targets")
     grouped: dict[tuple[int, int], dict[int, int]] = {}
     for i, t in enumerate(raw):
         tw = f"{path}[{i}]"
         vals = []
         for key in ("scene_id", "im_id", "obj_id", "inst_count"):
             v = get_field(t, key, tw)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-                raise SceneFormatError(f"{tw}: field '{key}' must be a non-negative integer, got {v!r}")
+            least = 1 if key == "inst_count" else 0
+            if isinstance(v, bool) or not isinstance(v, int) or v < least:
+                kind = "a positive" if least else "a non-negative"
+                raise SceneFormatError(f"{tw}: field '{key}' must be {kind} integer, got {v!r}")
             vals.append(v)
         s, im, obj, n = vals
         objs = grouped.setdefault((s, im), {})

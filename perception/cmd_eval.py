@@ -91,15 +91,23 @@ def write_csv(path: Path, rows: list[dict]) -> None:
 
 def cmd_eval_pose(args) -> int:
     from goalscene.domain.errors import UsageError
+    from goalscene.domain.fileio import check_writable, make_folder
     from goalscene.perception.frames import load_frame
 
     check_device(args.device)
+    repeated = sorted({n for n in args.objects or [] if args.objects.count(n) > 1})
+    if repeated:
+        raise UsageError(f"--objects names {', '.join(repeated)} more than once")
+    if args.csv is not None:  # a folder in the way is found before the estimates, not after them
+        check_writable(args.csv)
     if args.split is not None:
         return _eval_bop(args)
     if args.targets is not None:
         raise UsageError("--targets needs --split (a BOP dataset folder and its split)")
     if not args.frames and args.synthetic <= 0:
         raise UsageError("nothing to evaluate: give frames and/or --synthetic N (N >= 1)")
+    if args.workdir is not None:
+        make_folder(args.workdir, "cannot create the --workdir folder")
     with data_notes():
         frames = [(str(f), load_frame(f)) for f in args.frames]
     est = estimator_from_args(args)

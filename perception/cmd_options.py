@@ -16,17 +16,23 @@ from contextlib import contextmanager
 FOCAL_PX = 140.0  # FilterParams.focal: the likelihood's target focal length [px] (kept in step by a test)
 
 
-def _int_at_least(lo: int):
+MAX_PARTICLES = 20000  # bounds the memory one estimate asks for (the defaults are 40-625)
+MAX_ITERATIONS = 100000
+
+
+def _int_at_least(lo: int, hi: int | None = None):
     def parse(text: str) -> int:
         try:
             v = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-        if v < lo:
-            raise argparse.ArgumentTypeError(f"must be at least {lo}, got {v}")
+        if v < lo or (hi is not None and v > hi):
+            raise argparse.ArgumentTypeError(
+                f"must be at least {lo}, got {v}" if hi is None else f"must be in {lo}..{hi}, got {v}"
+            )
         return v
 
-    parse.__name__ = f"integer >= {lo}"
+    parse.__name__ = f"integer >= {lo}" if hi is None else f"integer in {lo}..{hi}"
     return parse
 
 
@@ -44,6 +50,22 @@ def check_device(name: str) -> None:
 
     if not _DEVICE.fullmatch(name):
         raise UnknownChoiceError(f"unknown device {name!r}; valid: cpu, cuda, cuda:N")
+
+
+def check_device_present(name: str) -> None:
+    """An UnknownChoiceError (exit 11) if `name` is a CUDA device this machine does not have (no
+    driver, or fewer devices), naming the devices there are; starts Warp."""
+    from goalscene.domain.errors import UnknownChoiceError
+
+    if not name.startswith("cuda"):
+        return
+    import warp as wp
+
+    count = wp.get_cuda_device_count() if wp.is_cuda_available() else 0
+    index = int(name.partition(":")[2] or 0)
+    if index >= count:
+        there = ", ".join(["cpu"] + [f"cuda:{i}" for i in range(count)])
+        raise UnknownChoiceError(f"device {name!r} is not on this machine; valid here: {there}")
 
 
 def _resolution(text: str) -> float:
@@ -77,17 +99,17 @@ def add_estimator_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", default="cpu", help="Warp device for the likelihood: cpu, cuda, cuda:0")
     p.add_argument(
         "--particles",
-        type=_int_at_least(2),
+        type=_int_at_least(2, MAX_PARTICLES),
         default=None,
         metavar="N",
-        help="particles, >= 2 (default: the device's, FilterParams.for_device: 40 on the CPU, 100 on CUDA; run: 50)",
+        help=f"particles, 2..{MAX_PARTICLES} (default: the device's, FilterParams.for_device: 40 on the CPU, 100 on CUDA; run: 50)",
     )
     p.add_argument(
         "--iterations",
-        type=_int_at_least(1),
+        type=_int_at_least(1, MAX_ITERATIONS),
         default=None,
         metavar="N",
-        help="filter iterations, >= 1 (default: the device's: 30 on the CPU, 60 on CUDA; run: 40)",
+        help=f"filter iterations, 1..{MAX_ITERATIONS} (default: the device's: 30 on the CPU, 60 on CUDA; run: 40)",
     )
     p.add_argument(
         "--resolution",
@@ -126,6 +148,8 @@ def estimator_from_args(args):
 
     check_device(args.device)
     configure_warp(args.quiet)
+    if args.estimator == "particle-filter":
+        check_device_present(args.device)
     budget = getattr(args, "budget", None)
     opts = {"particles": args.particles, "iterations": args.iterations, "resolution": args.resolution, "budget": budget}
     if args.estimator == "particle-filter":

@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 
 from goalscene.perception.cmd_options import budget_cut, check_device, data_notes, estimator_from_args, run_estimator
-from goalscene.perception.frames import atomic_write
 
 PERCEIVE_EPILOG = (
     "No uncertainty is printed: the particle filter's final set is tempered to a fixed effective sample "
@@ -90,7 +89,10 @@ def residual_panels(observed, rendered, intrinsics, plane, table_band: float = 0
     return ResidualPanels(h_obs, h_est, ren - obs)
 
 
-def _write_png(path: Path, panels: ResidualPanels) -> None:
+def _png_bytes(panels: ResidualPanels) -> bytes:
+    """The perceive picture of `panels` as PNG bytes (made before anything is written)."""
+    import io
+
     import matplotlib
 
     matplotlib.use("Agg")
@@ -114,37 +116,55 @@ def _write_png(path: Path, panels: ResidualPanels) -> None:
     for a in ax:
         a.axis("off")
     fig.tight_layout()
-    atomic_write(path, lambda p: fig.savefig(p, format="png", dpi=80))
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=80)
     plt.close(fig)
+    return buf.getvalue()
+
+
+def output_paths(out: Path) -> tuple[Path, Path]:
+    """(the estimate's JSON, its picture beside it): `out` and `out` with the suffix .png; a
+    UsageError (exit 2) for an `out` that is a folder, no file name, or itself a .png."""
+    from goalscene.domain.errors import UsageError
+    from goalscene.domain.fileio import check_writable
+
+    out = check_writable(out)
+    if out.suffix.lower() == ".png":
+        raise UsageError(f"--out {out}: the estimate is JSON and its picture goes beside it as .png; name it .json")
+    return out, out.with_suffix(".png")
 
 
 def cmd_perceive(args) -> int:
     import json
 
     from goalscene.domain.errors import UsageError
-    from goalscene.perception.frames import load_frame, load_meshes
+    from goalscene.domain.fileio import atomic_write_all
+    from goalscene.perception.frames import check_outputs, load_frame, load_meshes
     from goalscene.perception.plugin import estimate_to_dict
 
     check_device(args.device)
     repeated = sorted({n for n in args.objects if args.objects.count(n) > 1})
     if repeated:
         raise UsageError(f"--objects names {', '.join(repeated)} more than once")
+    out, png = output_paths(args.out)
     with data_notes():
         frame = load_frame(args.frame)
+    check_outputs(frame, out, png)
     est = estimator_from_args(args)
     estimate = run_estimator(est, frame, args.objects, args.seed, args.quiet)
     record = estimate_to_dict(estimate)
     cut = budget_cut(est)
     if args.budget is not None:  # the estimate says whether the budget cut it, and where
         record["budget"] = {"seconds": args.budget, "cut": cut}
-    atomic_write(args.out, lambda p: p.write_text(json.dumps(record, indent=2)))
-    png = args.out.with_suffix(".png")
-    try:
+    files = [(out, lambda p: p.write_text(json.dumps(record, indent=2)))]
+    try:  # the picture is made before anything is written: a mesh that fails to load loses nothing
         observed, rendered, k, plane = render_estimate(frame, estimate, load_meshes(frame, args.objects))
-        _write_png(png, residual_panels(observed, rendered, k, plane))
+        picture = _png_bytes(residual_panels(observed, rendered, k, plane))
+        files.append((png, lambda p: p.write_bytes(picture)))
     except ImportError as exc:  # no renderer here: the estimate itself is written
         print(f"goalscene: note: no depth comparison image ({exc})", file=sys.stderr)
-    print(f"{args.out}: {len(estimate.objects)} objects, score {estimate.score:.1f}")
+    atomic_write_all(files)
+    print(f"{out}: {len(estimate.objects)} objects, score {estimate.score:.1f}")
     if cut:
         print(f"  cut by the {args.budget:g} s budget in the {cut} stage: the best whole-scene hypothesis by then")
     for o in estimate.objects:

@@ -18,7 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from goalscene.domain.errors import InputFileError, SceneFormatError
+from goalscene.domain.errors import SceneFormatError
+from goalscene.domain.fileio import read_text
 from goalscene.domain.types import Pose
 
 ROTATION_TOLERANCE = 1e-2  # largest |(R R^T - I)_ij| projected onto SO(3); beyond it, an error
@@ -105,10 +106,9 @@ def get_pose(value, where: str, key: str, projected: list[float] | None = None) 
 
 
 def load_json(path: Path):
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise InputFileError(f"cannot read {path}: {exc.strerror or exc}") from None
+    """The JSON document in `path`: InputFileError if it cannot be read as UTF-8 text (exit 3),
+    SceneFormatError if it is not JSON (exit 5)."""
+    text = read_text(path)
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:

@@ -42,7 +42,8 @@ def load_meshes(frame: Frame, names) -> dict:
     out = {}
     for n in names:
         if n not in frame.model_paths:
-            raise UnknownObjectError(choices_message("object", n, list(frame.model_paths)))
+            valid = list(frame.model_paths) or ["(no object with a mesh in this frame)"]
+            raise UnknownObjectError(choices_message("object", n, valid))
         path = Path(frame.model_paths[n])
         if not path.is_file():
             raise InputFileError(f"mesh {path} of object {n!r} is missing")

@@ -65,6 +65,7 @@ __all__ = [
     "ObjectInfo",
     "RotationProjectedWarning",
     "atomic_write",
+    "check_outputs",
     "load_frame",
     "load_meshes",
     "make_folder",
@@ -96,7 +97,8 @@ class Frame:
 
     `ground_truth` maps object name to T_camera_object; `model_paths` maps object name to its mesh
     file, `model_scales` to the factor that brings that mesh into metres (1 unless BOP);
-    `object_info` what the dataset says of an object's visibility (where it says anything).
+    `object_info` what the dataset says of an object's visibility (where it says anything);
+    `input_files` the files it was read from (besides its meshes), which no output may replace.
     """
 
     depth: np.ndarray
@@ -107,6 +109,7 @@ class Frame:
     model_scales: dict[str, float] = field(default_factory=dict)
     source: str = ""
     object_info: dict[str, ObjectInfo] = field(default_factory=dict)
+    input_files: tuple[Path, ...] = ()
 
     def __post_init__(self) -> None:
         d = np.array(self.depth, dtype=np.float32, copy=True)
@@ -177,6 +180,8 @@ def read_frame(folder: str | os.PathLike) -> Frame:
             depth = np.load(depth_path, allow_pickle=False)
         except (OSError, ValueError) as exc:
             raise SceneFormatError(f"{depth_path}: not a readable .npy array ({exc})") from None
+        if not (np.issubdtype(depth.dtype, np.integer) or np.issubdtype(depth.dtype, np.floating)):
+            raise SceneFormatError(f"{depth_path}: depth must be real numbers [m], not {depth.dtype}")
         depth = np.asarray(depth, dtype=np.float32)
     else:
         scale = get_number(meta, "depth_scale", where)
@@ -210,7 +215,9 @@ def read_frame(folder: str | os.PathLike) -> Frame:
         if obj.get("T_camera_object") is not None:
             gt[name] = get_pose(obj["T_camera_object"], ow, "T_camera_object", projected)
     note_projected(where, len(projected), max(projected, default=0.0))
-    return Frame(depth, intrinsics, T_world_camera, gt, models, {}, source=str(folder))
+    return Frame(
+        depth, intrinsics, T_world_camera, gt, models, {}, source=str(folder), input_files=(meta_path, depth_path)
+    )
 
 
 def write_frame(frame: Frame, folder: str | os.PathLike, *, depth_scale: float | None = 0.0001) -> Path:
@@ -274,7 +281,19 @@ def load_frame(spec: str | os.PathLike) -> Frame:
     if head and tail.isdigit() and Path(head).is_dir():
         return read_bop_frame(head, int(tail))
     if p.is_dir() and (p / "scene_camera.json").exists():
-        cams = load_json(p / "scene_camera.json")
-        first = min(int(k) for k in cams) if isinstance(cams, dict) and cams else 0
-        return read_bop_frame(p, first)
+        from goalscene.perception.bop import BopScene
+
+        scene = BopScene.open(p)
+        return scene.frame(min(scene.image_ids, default=0))
     return read_frame(p)
+
+
+def check_outputs(frame: Frame, *outputs: str | os.PathLike, option: str = "--out") -> None:
+    """A UsageError (exit 2) if writing any of `outputs` would replace a file `frame` was read from
+    (its frame.json, depth image or a mesh): a run never overwrites its own input."""
+    from goalscene.domain.errors import UsageError
+
+    inputs = {Path(p).resolve() for p in (*frame.input_files, *frame.model_paths.values())}
+    for out in outputs:
+        if Path(out).resolve() in inputs:
+            raise UsageError(f"{option}: writing {out} would replace an input of the frame {frame.source}")

@@ -76,7 +76,9 @@ class PoseEstimator(ABC):
         known = frame.model_paths if self.needs_models else frame.ground_truth
         for n in names:
             if n not in known:
-                raise UnknownObjectError(choices_message("object", n, list(frame.names)))
+                what = "with a mesh" if self.needs_models else "with a ground-truth pose"
+                valid = list(known) or [f"(no object {what} in this frame)"]
+                raise UnknownObjectError(choices_message("object", n, valid))
         if not np.any(frame.depth > 0):
             raise ObservationError("the depth image has no valid pixel")
         if static is not None:
@@ -186,6 +188,10 @@ def estimate_from_dict(d: dict, source: str = "estimate") -> SceneEstimate:
             for o in d["objects"]
         )
         T_world_camera = pose(d["T_world_camera"], "T_world_camera")
+        names = [o.name for o in objs]
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            raise SceneFormatError(f"{source}: object {', '.join(map(repr, repeated))} is listed more than once")
         return SceneEstimate(
             objs, T_world_camera, _finite(d["score"]), tuple(d.get("trace", ())), d.get("estimator", "")
         )

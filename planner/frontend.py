@@ -31,6 +31,31 @@ from goalscene.planner.pddl import (
 _DOMAIN_SECTIONS = {":requirements", ":types", ":constants", ":predicates", ":functions", ":action", ":derived"}
 _PROBLEM_SECTIONS = {":domain", ":requirements", ":objects", ":init", ":goal", ":metric"}
 _ACTION_FIELDS = {":parameters", ":precondition", ":effect"}
+_REQUIREMENTS = frozenset(
+    [
+        ":strips",
+        ":typing",
+        ":negative-preconditions",
+        ":disjunctive-preconditions",
+        ":equality",
+        ":existential-preconditions",
+        ":universal-preconditions",
+        ":quantified-preconditions",
+        ":conditional-effects",
+        ":fluents",
+        ":numeric-fluents",
+        ":object-fluents",
+        ":adl",
+        ":durative-actions",
+        ":duration-inequalities",
+        ":continuous-effects",
+        ":derived-predicates",
+        ":timed-initial-literals",
+        ":preferences",
+        ":constraints",
+        ":action-costs",
+    ]
+)  # PDDL 1.2-3.1's requirement flags
 _QUANTIFIERS = {"forall", "exists"}
 _CONNECTIVES = {"and", "or", "not", "imply"}
 
@@ -49,7 +74,9 @@ def read_domain(text: str, source: str) -> DomainModel:
     strips = True
     for part in sections:
         head = part[0]
-        if head == ":types":
+        if head == ":requirements":
+            _check_requirements(part, source)
+        elif head == ":types":
             types.update((t, parent) for t, parent in typed_list(part[1:], source, ":types"))
         elif head == ":constants":
             constants.update(typed_list(part[1:], source, ":constants"))
@@ -58,6 +85,8 @@ def read_domain(text: str, source: str) -> DomainModel:
                 if not isinstance(pred, list) or not pred or not isinstance(pred[0], Token):
                     raise PDDLSyntaxError(f"{source}: line {line_of(pred)}: expected (predicate ?arg - type ...)")
                 params = typed_list(pred[1:], source, f"predicate {pred[0]}")
+                if pred[0] in predicates:
+                    raise PDDLSyntaxError(f"{source}: line {line_of(pred)}: predicate {pred[0]} is declared twice")
                 predicates[pred[0]] = tuple(t for _, t in params)
         elif head == ":action":
             actions.append(part)
@@ -65,11 +94,17 @@ def read_domain(text: str, source: str) -> DomainModel:
             strips = False
         elif head not in _DOMAIN_SECTIONS:
             raise _section_error(source, part, _DOMAIN_SECTIONS)
+    _check_type_tree(types, source)
     model = DomainModel(
         name, MappingProxyType(types), MappingProxyType(constants), MappingProxyType(predicates), {}, (), strips
     )
     operators = {}
+    seen: set[str] = set()
     for part in actions:
+        if len(part) >= 2 and isinstance(part[1], Token):
+            if part[1] in seen:
+                raise PDDLSyntaxError(f"{source}: line {part[1].line}: action {part[1]} is defined twice")
+            seen.add(part[1])
         op = _operator(part, model, source)
         if op is None:
             strips = False
@@ -77,6 +112,29 @@ def read_domain(text: str, source: str) -> DomainModel:
             operators[op.name] = op
     names = tuple(str(a[1]) for a in actions)
     return DomainModel(name, model.types, model.constants, model.predicates, MappingProxyType(operators), names, strips)
+
+
+def _check_requirements(part: list, source: str) -> None:
+    """Every flag of `(:requirements ...)` is one PDDL defines (PDDLSyntaxError naming the first that is not)."""
+    for flag in part[1:]:
+        if not isinstance(flag, Token) or flag not in _REQUIREMENTS:
+            raise PDDLSyntaxError(
+                f"{source}: line {line_of(flag) or part[0].line}: unknown requirement {show(flag)}; "
+                f"{listing('requirement', _REQUIREMENTS)}"
+            )
+
+
+def _check_type_tree(types: dict[str, str], source: str) -> None:
+    """The types form a tree under `object`: a type that is its own ancestor is a PDDLSyntaxError."""
+    if types.get("object", "object") != "object":
+        raise PDDLSyntaxError(f"{source}: :types: object is the root type and has no parent, got {types['object']}")
+    for start in types:
+        seen, t = {start}, start
+        while t != "object":
+            t = types.get(t, "object")
+            if t in seen:
+                raise PDDLSyntaxError(f"{source}: :types: type {start} is its own ancestor (a cycle through {t})")
+            seen.add(t)
 
 
 def _operator(part: list, domain: DomainModel, source: str) -> Operator | None:
@@ -192,8 +250,12 @@ def _check_domain_name(part: list | None, domain: DomainModel, source: str, doma
 
 def _objects(part: list, domain: DomainModel, source: str) -> dict[str, str]:
     objects = dict(domain.constants)
+    listed: set[str] = set()
     for obj, typ in typed_list(part[1:], source, ":objects"):
         _check_type(typ, domain, source, typ.line, f"object '{obj}'")
+        if obj in listed:
+            raise PDDLSyntaxError(f"{source}: line {obj.line}: object '{obj}' is declared twice in :objects")
+        listed.add(obj)
         if objects.get(obj, typ) != typ:
             raise PDDLSyntaxError(f"{source}: line {obj.line}: object '{obj}' declared as {objects[obj]} and {typ}")
         objects[str(obj)] = str(typ)

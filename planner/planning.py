@@ -17,6 +17,7 @@ from pathlib import Path
 
 from goalscene.domain import TABLETOP_DOMAIN
 from goalscene.domain.errors import GoalsceneError, InputFileError, PlanningTimeoutError, UnsolvableGoalError
+from goalscene.domain.fileio import read_text
 from goalscene.domain.types import PlanResult, PlanStatus
 from goalscene.planner.engines import DEFAULT_ENGINE, Task, get_engine
 from goalscene.planner.supervise import Deadline, Expired, time_limit
@@ -62,10 +63,7 @@ def read_source(source: PDDLInput, what: str = "problem") -> PDDLSource:
         raise InputFileError(f"{path}: cannot read: {exc.strerror}") from None
     if size > MAX_PDDL_BYTES:
         raise InputFileError(f"{path}: {_size(size)} is over the {_size(MAX_PDDL_BYTES)} limit for a PDDL file")
-    try:
-        return PDDLSource(path.read_text(), str(path))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputFileError(f"{path}: cannot read: {exc}") from None
+    return PDDLSource(read_text(path, MAX_PDDL_BYTES), str(path))  # a device such as /dev/zero is refused
 
 
 def _size(n: int) -> str:

@@ -12,6 +12,21 @@ from goalscene.perception.frames import Frame
 from goalscene.perception.static_scene import StaticScene
 from goalscene.perception.support import SupportPlane
 
+MIN_BLOCKS = 8  # the fewest likelihood pixels across a frame a resolution may leave
+
+
+def check_resolution(shape: tuple[int, ...], factor: float) -> None:
+    """ObservationError (exit 10) if the likelihood image at `factor` of a depth image of `shape`
+    (h, w) would be fewer than MIN_BLOCKS pixels across (a `--resolution` too small for the frame)."""
+    step = max(1, int(round(1.0 / factor)))
+    if min(shape[0], shape[1]) // step < MIN_BLOCKS:
+        from goalscene.domain.errors import ObservationError
+
+        raise ObservationError(
+            f"resolution {factor:g} leaves fewer than {MIN_BLOCKS} pixels across the {shape[1]}x{shape[0]} "
+            f"depth image (blocks of {step} px): use a larger one"
+        )
+
 
 def downsample_depth(depth: np.ndarray, factor: float) -> tuple[np.ndarray, float]:
     """Depth at about `factor` of the resolution, by the median of the valid readings of each block
@@ -57,6 +72,7 @@ class RenderScorer:
     ) -> None:
         from goalscene.perception.likelihood import LikelihoodParams, SceneLikelihood
 
+        check_resolution(frame.depth.shape, resolution)
         depth, f = downsample_depth(frame.depth, resolution)
         step = int(round(1 / f))
         self.intrinsics = scaled_intrinsics(frame.intrinsics, step, depth.shape[0], depth.shape[1])

@@ -59,14 +59,19 @@ def _models_to_perceive(goal_scene) -> list[str]:
 
 
 def cmd_ground(args) -> int:
+    from goalscene.domain.fileio import check_writable
     from goalscene.domain.scenefile import load_goal_scene
-    from goalscene.perception.frames import load_frame
-    from goalscene.perception.grounding import ground
-    from goalscene.perception.grounding.drawing import write_scene_graph_png
+    from goalscene.perception.frames import check_outputs, load_frame
+    from goalscene.perception.grounding import GroundedProblem, ground
+    from goalscene.perception.grounding.drawing import scene_graph_png
     from goalscene.problems import resolve_problem
 
     goal_scene = load_goal_scene(resolve_problem(args.goal))
+    png = args.out / "problem.png"
+    for path in (*GroundedProblem.paths(args.out), png):  # a folder in the way: before any perception
+        check_writable(path)
     frame = load_frame(args.frame)
+    check_outputs(frame, *GroundedProblem.paths(args.out), png)
     if args.poses is not None:
         estimate = _read_estimate(args.poses)
     else:
@@ -74,9 +79,8 @@ def cmd_ground(args) -> int:
         estimate = run_estimator(estimator_from_args(args), frame, names, args.seed, args.quiet, label="ground")
     which = "world" if frame.T_world_camera is not None else "support"
     problem = ground(estimate, goal_scene, frame=which)
-    pddl, sidecar = problem.write(args.out)
-    png = args.out / "problem.png"
-    write_scene_graph_png(png, problem, frame.depth, frame.intrinsics, estimate.T_world_camera)
+    picture = scene_graph_png(problem, frame.depth, frame.intrinsics, estimate.T_world_camera)
+    pddl, sidecar = problem.write(args.out, extra=[(png, lambda p: p.write_bytes(picture))])
     for w in problem.warnings:
         print(f"goalscene: warning: {w}", file=sys.stderr)
     print(f"{pddl}: {len(problem.init)} facts, {len(problem.new_poses)} new pose symbols, frame {problem.frame}")

@@ -25,14 +25,22 @@ def object_facts(problem: GroundedProblem) -> dict[str, list[str]]:
 def write_scene_graph_png(
     path: str | Path, problem: GroundedProblem, depth: np.ndarray, intrinsics, T_world_camera: Pose
 ) -> None:
+    """`scene_graph_png` written to `path` (atomically)."""
+    from goalscene.domain.fileio import atomic_write
+
+    picture = scene_graph_png(problem, depth, intrinsics, T_world_camera)
+    atomic_write(Path(path), lambda p: p.write_bytes(picture))
+
+
+def scene_graph_png(problem: GroundedProblem, depth: np.ndarray, intrinsics, T_world_camera: Pose) -> bytes:
     """A PNG of `depth` (H, W) [m] with every perceived object's projected outline and its facts
     as a label; an object named by an ambiguous or impossible warning is drawn in red."""
+    import io
+
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from goalscene.perception.frames import atomic_write
 
     flagged = {n for w in problem.warnings for n in w.objects}
     facts = object_facts(problem)
@@ -71,8 +79,10 @@ def write_scene_graph_png(
     ax.set_ylim(depth.shape[0], 0)
     ax.axis("off")
     fig.tight_layout()
-    atomic_write(Path(path), lambda p: fig.savefig(p, format="png", dpi=80))
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=80)
     plt.close(fig)
+    return buf.getvalue()
 
 
 def _project(points_camera: np.ndarray, k) -> np.ndarray:

@@ -12,7 +12,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from goalscene.domain.errors import InputFileError
 from goalscene.domain.scenefile import SIDECAR_SUFFIX, Fact, GoalScene, read_problem_text, read_text
 from goalscene.domain.types import Geometry, Pose, Scene, ShapeKind
 from goalscene.perception.grounding.report import GroundingWarning, Relation, WarningKind
@@ -103,20 +102,22 @@ class GroundedProblem:
             out += [f"[perceived.{name}]", *_pose_lines(T)]
         return "\n".join(out) + "\n"
 
-    def write(self, directory: str | Path, stem: str = "problem") -> tuple[Path, Path]:
-        """Write `<directory>/<stem>.pddl` and its sidecar; returns both paths."""
-        from goalscene.perception.frames import atomic_write
+    def write(self, directory: str | Path, stem: str = "problem", extra=()) -> tuple[Path, Path]:
+        """Write `<directory>/<stem>.pddl` and its sidecar, with `extra` (path, writer) files of the
+        same result (`fileio.atomic_write_all`: all or none); returns both paths."""
+        from goalscene.domain.fileio import atomic_write_all
 
-        directory = Path(directory)
-        pddl, sidecar = directory / f"{stem}.pddl", directory / f"{stem}{SIDECAR_SUFFIX}"
-        texts = self.to_sidecar(directory), self.to_pddl()
-        try:
-            directory.mkdir(parents=True, exist_ok=True)
-            atomic_write(sidecar, lambda p: p.write_text(texts[0]))
-            atomic_write(pddl, lambda p: p.write_text(texts[1]))
-        except OSError as exc:
-            raise InputFileError(f"{directory}: cannot write the grounded problem: {exc.strerror or exc}") from None
+        pddl, sidecar = self.paths(directory, stem)
+        texts = self.to_sidecar(Path(directory)), self.to_pddl()
+        atomic_write_all(
+            [(sidecar, lambda p: p.write_text(texts[0])), (pddl, lambda p: p.write_text(texts[1])), *extra]
+        )
         return pddl, sidecar
+
+    @staticmethod
+    def paths(directory: str | Path, stem: str = "problem") -> tuple[Path, Path]:
+        """The (problem, sidecar) paths `write` writes."""
+        return Path(directory) / f"{stem}.pddl", Path(directory) / f"{stem}{SIDECAR_SUFFIX}"
 
     def plan(self, engine: str | None = None, timeout: float | None = None):
         """Plan this problem in memory; returns the planner's PlanResult. Where the planner takes

@@ -1,0 +1,189 @@
+"""Bad files and outputs in the way, across the subcommands: one line on stderr, its exit code
+(README's table), and nothing already written replaced by a command that fails."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+from helpers import REPO_ROOT, YCBV_DIR, YCBV_FRAME
+
+from goalscene.cli import main
+
+GT = ["--estimator", "ground-truth", "--quiet"]
+
+
+def one_line_error(argv: list[str], code: int, capsys) -> str:
+    assert main([str(a) for a in argv]) == code
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and err.startswith("goalscene: error: "), err
+    return err
+
+
+@pytest.fixture
+def frame(tmp_path):
+    """A copy of the YCB-Video frame with its models beside it (frame.json names ../models/...)."""
+    shutil.copytree(YCBV_FRAME, tmp_path / "f" / "000001")
+    shutil.copytree(YCBV_DIR / "models", tmp_path / "f" / "models")
+    return tmp_path / "f" / "000001"
+
+
+def test_perceive_replaces_no_output_when_it_fails_and_never_its_input(frame, tmp_path, capsys):
+    out = tmp_path / "est.json"
+    out.write_text("earlier estimate")
+    (frame.parent / "models" / "025_mug.obj").unlink()  # the estimate needs no mesh, its picture does
+    err = one_line_error(["perceive", frame, "--objects", "025_mug", "--out", out, *GT], 3, capsys)
+    assert "025_mug.obj" in err and out.read_text() == "earlier estimate"
+    assert not out.with_suffix(".png").exists()
+    depth = (frame / "depth.png").read_bytes()
+    one_line_error(["perceive", frame, "--objects", "009_gelatin_box", "--out", frame / "depth.json", *GT], 2, capsys)
+    one_line_error(["perceive", frame, "--objects", "009_gelatin_box", "--out", tmp_path / "e.png", *GT], 2, capsys)
+    assert (frame / "depth.png").read_bytes() == depth and not (frame / "depth.json").exists()
+    (tmp_path / "dir").mkdir()
+    assert "it is a folder" in one_line_error(
+        ["perceive", frame, "--objects", "009_gelatin_box", "--out", tmp_path / "dir", *GT], 3, capsys
+    )
+
+
+def test_unreadable_or_garbled_frame_files_are_one_line(frame, capsys):
+    argv = ["perceive", frame, "--objects", "025_mug", "--out", frame.parent / "e.json", *GT]
+    meta = (frame / "frame.json").read_text()
+    (frame / "frame.json").write_bytes(b"\xff\xfe" + meta.encode())
+    assert "not UTF-8" in one_line_error(argv, 3, capsys)
+    doc = json.loads(meta)
+    doc["depth"] = "depth.npy"
+    (frame / "frame.json").write_text(json.dumps(doc))
+    np.save(frame / "depth.npy", np.full((480, 640), "a"))
+    assert "real numbers" in one_line_error(argv, 5, capsys)
+    np.save(frame / "depth.npy", np.ones((480, 640), np.complex64))
+    assert "complex64" in one_line_error(argv, 5, capsys)
+
+
+def test_garbled_bop_files_are_one_line(tmp_path, capsys):
+    from goalscene.perception.bop import write_bop_scene
+    from goalscene.perception.synthetic import PRIMESENSE, synthetic_frame
+
+    f = synthetic_frame(np.random.default_rng(4), tmp_path / "m", n_objects=2, intrinsics=PRIMESENSE.scaled(0.25))
+    scene = write_bop_scene(tmp_path / "ds", 3, [f], dict.fromkeys(f.ground_truth, 1) | {list(f.ground_truth)[1]: 2})
+    argv = ["perceive", f"{scene}:0", "--objects", "obj_000001", "--out", tmp_path / "e.json", *GT]
+    cams = json.loads((scene / "scene_camera.json").read_text())
+    good = json.dumps(cams)
+    for bad, message in (
+        ({"zero": cams["0"]}, "image id 'zero' is not an integer"),
+        ({"0": {**cams["0"], "cam_K": [0.0] * 9}}, "positive focal lengths"),
+        ({"0": {**cams["0"], "cam_K": ["a"] * 9}}, "9 finite numbers"),
+        ({"0": {**cams["0"], "cam_K": [[1.0, 2.0], [3.0]]}}, "9 finite numbers"),
+    ):
+        (scene / "scene_camera.json").write_text(json.dumps(bad))
+        assert message in one_line_error(argv, 5, capsys), bad
+    (scene / "scene_camera.json").write_text(good)
+    info = json.loads((scene / "scene_gt_info.json").read_text())
+    for entry, message in (({"px_count_visib": "abc"}, "px_count_visib"), ({"bbox_obj": ["a"] * 4}, "bbox_obj")):
+        (scene / "scene_gt_info.json").write_text(json.dumps({"0": [{**info["0"][0], **entry}]}))
+        assert message in one_line_error(argv, 5, capsys)
+
+
+def test_nonsensical_estimator_options_are_one_line(frame, tmp_path, capsys):
+    argv = ["perceive", frame, "--objects", "025_mug", "--out", tmp_path / "e.json", "--quiet"]
+    with pytest.raises(SystemExit) as exc:
+        main([str(a) for a in argv] + ["--particles", "99999999999999999999"])
+    assert exc.value.code == 2 and "must be in 2..20000" in capsys.readouterr().err
+    err = one_line_error([*argv, "--particles", "4", "--iterations", "2", "--resolution", "0.0001"], 10, capsys)
+    assert "resolution 0.0001 leaves fewer than 8 pixels" in err
+    assert "is not on this machine" in one_line_error([*argv, "--device", "cuda:63"], 11, capsys)
+    assert not (tmp_path / "e.json").exists()
+
+
+def test_ground_writes_its_three_files_or_none(tmp_path, capsys):
+    out = tmp_path / "g"
+    (out / "problem.png").mkdir(parents=True)
+    (out / "problem.scene.toml").write_text("earlier sidecar")
+    argv = ["ground", YCBV_FRAME, "--goal", "ycbv_stack", "--out", out, *GT]
+    assert "problem.png: it is a folder" in one_line_error(argv, 3, capsys)
+    assert (out / "problem.scene.toml").read_text() == "earlier sidecar" and not (out / "problem.pddl").exists()
+    (out / "problem.png").rmdir()
+    assert main([str(a) for a in argv]) == 0
+    assert {p.name for p in out.iterdir()} == {"problem.pddl", "problem.scene.toml", "problem.png"}
+
+
+def test_an_estimate_that_names_an_object_twice_is_a_format_error(tmp_path, capsys):
+    assert main(["perceive", str(YCBV_FRAME), "--objects", "025_mug", "--out", str(tmp_path / "e.json"), *GT]) == 0
+    doc = json.loads((tmp_path / "e.json").read_text())
+    doc["objects"] *= 2
+    (tmp_path / "dup.json").write_text(json.dumps(doc))
+    capsys.readouterr()
+    argv = ["ground", YCBV_FRAME, "--goal", "ycbv_stack", "--out", tmp_path / "g", "--poses", tmp_path / "dup.json"]
+    assert "'025_mug' is listed more than once" in one_line_error(argv, 5, capsys)
+
+
+def _scene_copy(tmp_path, name="stack2"):
+    for suffix in (".pddl", ".scene.toml"):
+        shutil.copy(REPO_ROOT / "problems" / f"{name}{suffix}", tmp_path / f"{name}{suffix}")
+    return tmp_path / f"{name}.pddl"
+
+
+def test_bad_domains_and_problems_are_caught_before_the_planner(tmp_path, capsys):
+    problem = _scene_copy(tmp_path)
+    text = problem.read_text()
+    domain = (REPO_ROOT / "domain" / "tabletop.pddl").read_text()
+    objects = text[text.index("(:objects") : text.index(")", text.index("(:objects"))]
+    problem.write_text(text.replace(objects, objects + " a - movable"))
+    (tmp_path / "plan.txt").write_text("")
+    for command in ("plan", "validate"):
+        argv = [command, problem] + ([tmp_path / "plan.txt"] if command == "validate" else [])
+        assert "object 'a' is declared twice" in one_line_error(argv, 4, capsys)
+    problem.write_text(text)
+    action = domain[domain.index("(:action") : domain.index("(:action", domain.index("(:action") + 1)]
+    for bad, message in (
+        (domain.replace("(:requirements :strips", "(:requirements :teleport :strips"), "unknown requirement :teleport"),
+        (domain.replace(action, action + action), "is defined twice"),
+        (domain.replace("(:types", "(:types object - movable"), "object is the root type"),
+        (domain.replace("movable surface container -", "thing - movable movable surface container -"), "cycle"),
+    ):
+        (tmp_path / "d.pddl").write_text(bad)
+        assert message in one_line_error(["plan", problem, "--domain", tmp_path / "d.pddl"], 4, capsys)
+    assert "not a regular file" in one_line_error(["validate", problem, "/dev/zero"], 3, capsys)
+    assert "not a regular file" in one_line_error(["plan", problem, "--domain", "/dev/zero"], 3, capsys)
+
+
+def test_a_sidecar_size_beyond_any_scene_is_a_format_error(tmp_path, capsys):
+    problem = _scene_copy(tmp_path)
+    sidecar = problem.with_suffix(".scene.toml")
+    sidecar.write_text(sidecar.read_text().replace("box = [0.0500, 0.0500, 0.0500]", "box = [1e300, 0.05, 0.05]"))
+    assert "beyond the 100 m" in one_line_error(["grasps", problem, "--no-cache"], 5, capsys)
+
+
+def test_an_unexpected_exception_is_one_line_with_its_own_exit_code(monkeypatch, capsys):
+    from goalscene.planner import commands
+
+    def broken(args):
+        raise ValueError("something no check foresaw")
+
+    monkeypatch.setattr(commands, "cmd_plan", broken)
+    assert "internal error, ValueError: something no check foresaw" in one_line_error(["plan", "seed"], 70, capsys)
+    monkeypatch.setenv("GOALSCENE_TRACEBACK", "1")
+    with pytest.raises(ValueError):
+        main(["plan", "seed"])
+
+
+def test_a_run_folder_keeps_the_earlier_run_until_the_new_one_has_its_result(tmp_path, capsys):
+    from goalscene.execution.report import PREVIOUS_RUN, RunFolder
+
+    root = tmp_path / "run"
+    (root / "step-00").mkdir(parents=True)
+    (root / "run.json").write_text("earlier run")
+    (root / "notes.txt").write_text("the user's")  # not a run's file: never moved
+    folder = RunFolder(root)
+    assert sorted(p.name for p in root.iterdir()) == [PREVIOUS_RUN, "notes.txt"]
+    folder.step_dir(0)
+    (root / "plans").mkdir()
+    folder.abandon()  # stopped before its result: the earlier run is back, this one's files gone
+    assert sorted(p.name for p in root.iterdir()) == ["notes.txt", "run.json", "step-00"]
+    assert (root / "run.json").read_text() == "earlier run"
+    folder = RunFolder(root)
+    folder.write_result({"status": "done"})
+    assert sorted(p.name for p in root.iterdir()) == ["notes.txt", "run.json"]
+    assert "done" in (root / "run.json").read_text()
+    missing = tmp_path / "never"
+    assert "nosuch" in one_line_error(["run", "nosuch", "--out", missing, *GT], 3, capsys)
+    assert not missing.exists()
