@@ -261,6 +261,7 @@ class PlanStatus(str, enum.Enum):
     SOLVED = "solved"
     UNSOLVABLE = "unsolvable"
     TIMEOUT = "timeout"
+    REJECTED = "rejected"  # the engine cannot read the domain or problem, or does not support what it uses
     ERROR = "error"
 
 

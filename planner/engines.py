@@ -35,6 +35,7 @@ IMPROVER_SHARE = 0.5
 VALIDATION_MARGIN = 0.5  # [s] an anytime search stops this long before the deadline (at most 10 %): merging, validation
 _FD_EXIT = {10: PlanStatus.UNSOLVABLE, 11: PlanStatus.UNSOLVABLE, 12: PlanStatus.UNSOLVABLE}
 _FD_TIMEOUT = {21, 23}  # translator / search out of time (Fast Downward's exit codes)
+_FD_REJECTED = {31, 33, 34, 36, 37}  # translator / search / driver input error, unsupported feature
 
 
 @dataclass(frozen=True)
@@ -182,6 +183,8 @@ def _failure(code: int | None, log: str) -> tuple[PlanStatus, Plan | None, str]:
         return PlanStatus.TIMEOUT, None, "no plan in time"
     if code in _FD_EXIT:
         return _FD_EXIT[code], None, ""
+    if code in _FD_REJECTED:
+        return PlanStatus.REJECTED, None, f"Fast Downward cannot take the task (exit code {code}): {_why(log)}"
     return PlanStatus.ERROR, None, f"Fast Downward exit code {code}: {_last_lines(log)}"
 
 
@@ -219,12 +222,17 @@ class Pyperplan(Engine):
     def _search(self, task: Task, scratch: Path, deadline: Deadline) -> tuple[PlanStatus, Plan | None, str]:
         import logging
 
+        from pyperplan.pddl.parser import Parser
         from pyperplan.planner import HEURISTICS, SEARCHES, search_plan
 
         logging.disable(logging.INFO)
-        steps = search_plan(
-            str(scratch / "domain.pddl"), str(scratch / "problem.pddl"), SEARCHES["wastar"], HEURISTICS["hadd"]
-        )
+        domain, problem = str(scratch / "domain.pddl"), str(scratch / "problem.pddl")
+        try:  # what pyperplan's parser refuses (beyond STRIPS: functions, derived predicates) is the input's
+            parser = Parser(domain, problem)
+            parser.parse_problem(parser.parse_domain())
+        except Exception as exc:
+            return PlanStatus.REJECTED, None, f"pyperplan cannot read the task: {exc}"
+        steps = search_plan(domain, problem, SEARCHES["wastar"], HEURISTICS["hadd"])
         if steps is None:
             return PlanStatus.UNSOLVABLE, None, ""
         return PlanStatus.SOLVED, parse_plan("\n".join(op.name for op in steps), "pyperplan"), ""
@@ -270,6 +278,14 @@ def _plans(scratch: Path) -> list[Plan]:
 
     plans = (plan_file(path) for path in sorted(scratch.glob("sas_plan*")))
     return [p for p in plans if p is not None]
+
+
+def _why(log: str) -> str:
+    """What a Fast Downward log says went wrong: its error lines (the translator names the
+    construct), else its last lines."""
+    lines = [line.strip() for line in log.splitlines() if line.strip()]
+    errors = [line for line in lines if "error" in line.lower() and "exit code" not in line.lower()]
+    return " | ".join(errors[:2]) if errors else _last_lines(log)
 
 
 def _last_lines(log: str, n: int = 3) -> str:

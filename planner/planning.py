@@ -16,7 +16,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from goalscene.domain import TABLETOP_DOMAIN
-from goalscene.domain.errors import GoalsceneError, InputFileError, PlanningTimeoutError, UnsolvableGoalError
+from goalscene.domain.errors import (
+    GoalsceneError,
+    InputFileError,
+    PDDLSyntaxError,
+    PlanningTimeoutError,
+    UnsolvableGoalError,
+)
 from goalscene.domain.fileio import read_text
 from goalscene.domain.types import PlanResult, PlanStatus
 from goalscene.planner.engines import DEFAULT_ENGINE, Task, get_engine
@@ -139,4 +145,6 @@ def raise_for_status(result: PlanResult) -> PlanResult:
         raise UnsolvableGoalError(f"{result.engine}: the goal cannot be reached from the initial state")
     if result.status is PlanStatus.TIMEOUT:
         raise PlanningTimeoutError(f"{result.engine}: {result.message}")
+    if result.status is PlanStatus.REJECTED:
+        raise PDDLSyntaxError(f"{result.engine} rejected the domain or problem: {result.message}")
     raise GoalsceneError(f"{result.engine}: {result.message or 'planner failed'}")

@@ -187,3 +187,13 @@ def test_a_run_folder_keeps_the_earlier_run_until_the_new_one_has_its_result(tmp
     missing = tmp_path / "never"
     assert "nosuch" in one_line_error(["run", "nosuch", "--out", missing, *GT], 3, capsys)
     assert not missing.exists()
+
+
+@pytest.mark.parametrize("engine", ["fast-downward", "pyperplan"])
+def test_what_an_engine_cannot_read_is_a_pddl_error_not_a_planner_failure(engine, tmp_path, capsys):
+    problem = _scene_copy(tmp_path)
+    domain = (REPO_ROOT / "domain" / "tabletop.pddl").read_text()
+    numeric = domain.replace("(:predicates", "(:functions (weight ?o - movable))\n  (:predicates", 1)
+    (tmp_path / "d.pddl").write_text(numeric.replace(":typing)", ":typing :numeric-fluents)", 1))
+    err = one_line_error(["plan", problem, "--domain", tmp_path / "d.pddl", "--engine", engine], 4, capsys)
+    assert f"{engine} rejected the domain or problem" in err
