@@ -28,11 +28,24 @@ from collections.abc import Sequence
 import numpy as np
 
 from goalscene.domain.rotations import exp_so3
+from goalscene.perception.cpu_launch import cpu_pool, usable_cores
 from goalscene.perception.icp import MIN_KEPT, MIN_ROWS, schedule
 
 NEIGHBOURS = 8  # nearest samples tried where the nearest faces away
 BRUTE_FORCE = 20000  # (queries x samples) up to which a pose's facing samples are searched by brute force
 PARALLEL_QUERIES = 4096  # queries from which SciPy's query threads pay (all cores: workers=-1)
+
+
+MIN_SPAN = 20000  # pairs below which a thread's share of the search costs more than it saves
+
+
+def scene_spans(pb: np.ndarray, threads: int) -> list[tuple[int, int]]:
+    """Sorted scene ids `pb` as at most `threads` contiguous (start, stop) runs of whole scenes of
+    near-equal size, each of at least MIN_SPAN pairs (one run when there are few)."""
+    n = len(pb)
+    parts = max(1, min(int(threads), n // MIN_SPAN))
+    cuts = sorted({0, n, *(int(np.searchsorted(pb, pb[n * i // parts])) for i in range(1, parts))})
+    return [(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
 
 
 class KDTreeICP:
@@ -49,11 +62,13 @@ class KDTreeICP:
         radii: np.ndarray,
         observed: np.ndarray,
         workers: int = -1,
+        threads: int | None = None,
     ) -> None:
         from scipy.spatial import cKDTree
 
         self.points, self.normals = list(points), list(normals)
         self.radii, self.observed, self.workers = np.asarray(radii, dtype=np.float64), observed, int(workers)
+        self.threads = usable_cores() if threads is None else max(1, int(threads))
         self.trees = [cKDTree(p) for p in self.points]
         self.facing_offset = [np.einsum("ij,ij->i", n, p) for p, n in zip(self.points, self.normals)]
         self._all = [np.arange(len(p)) for p in self.points]
@@ -144,9 +159,34 @@ class KDTreeICP:
         which: np.ndarray,
         start: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Per pair (scene pb, observed point pi): the (distance [m], object, sample) of the
-        nearest camera-facing sample closer than `dmax` of the objects `which` (B, K) bool marks
-        in that scene, or (inf, -1, -1); nearer than `start`'s answer where given."""
+        """Per pair (scene pb, observed point pi; pb sorted): the (distance [m], object, sample)
+        of the nearest camera-facing sample closer than `dmax` of the objects `which` (B, K) bool
+        marks in that scene, or (inf, -1, -1); nearer than `start`'s answer where given. The pairs
+        are split into runs of whole scenes, one per thread (each pair's answer is its own, so
+        the result is the same as in one piece)."""
+        spans = scene_spans(pb, self.threads)
+        if len(spans) <= 1:
+            return self._nearest_span(T, pb, pi, dmax, which, start, self.workers)
+
+        def run(a: int, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            first = None if start is None else (start[0][a:b], start[1][a:b], start[2][a:b])
+            return self._nearest_span(T, pb[a:b], pi[a:b], dmax, which, first, 1)
+
+        parts = [job.result() for job in [cpu_pool(self.threads).submit(run, a, b) for a, b in spans]]
+        d, k, j = (np.concatenate([p[i] for p in parts]) for i in range(3))
+        return d, k, j
+
+    def _nearest_span(
+        self,
+        T: np.ndarray,
+        pb: np.ndarray,
+        pi: np.ndarray,
+        dmax: float,
+        which: np.ndarray,
+        start: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+        workers: int,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`_nearest_all` of one run of pairs, SciPy's queries on `workers` threads."""
         if start is None:
             best_d, best_k, best_j = np.full(len(pb), np.inf), np.full(len(pb), -1), np.full(len(pb), -1)
         else:
@@ -164,14 +204,14 @@ class KDTreeICP:
             if rows.size == 0:
                 continue
             u = np.einsum("pji,pj->pi", R, t)  # R^T t: the facing test's offset
-            d, j = self._nearest_facing(k, q, u, pb[rows], dmax)
+            d, j = self._nearest_facing(k, q, u, pb[rows], dmax, workers)
             better = d < best_d[rows]
             rows, d, j = rows[better], d[better], j[better]
             best_d[rows], best_k[rows], best_j[rows] = d, k, j
         return best_d, best_k, best_j
 
-    def _query(self, k: int, q: np.ndarray, n: int, dmax: float) -> tuple[np.ndarray, np.ndarray]:
-        workers = self.workers if len(q) >= PARALLEL_QUERIES else 1
+    def _query(self, k: int, q: np.ndarray, n: int, dmax: float, workers: int) -> tuple[np.ndarray, np.ndarray]:
+        workers = workers if len(q) >= PARALLEL_QUERIES else 1
         return self.trees[k].query(q, k=n, distance_upper_bound=dmax, workers=workers)
 
     def _facing(self, k: int, j: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -180,7 +220,7 @@ class KDTreeICP:
         return self.facing_offset[k][jj] + np.einsum("...i,...i->...", self.normals[k][jj], u) < 0
 
     def _nearest_facing(
-        self, k: int, q: np.ndarray, u: np.ndarray, group: np.ndarray, dmax: float
+        self, k: int, q: np.ndarray, u: np.ndarray, group: np.ndarray, dmax: float, workers: int
     ) -> tuple[np.ndarray, np.ndarray]:
         """Per query q (M, 3) in object k's model frame, with its pose's R^T t (M, 3) and an id of
         that pose (`group`, (M,)): the (distance, sample) of the nearest camera-facing sample
@@ -188,7 +228,7 @@ class KDTreeICP:
         a KD-tree of their pose's facing samples (one per such pose)."""
         from scipy.spatial import cKDTree
 
-        d, j = self._query(k, q, 1, dmax)
+        d, j = self._query(k, q, 1, dmax, workers)
         found = np.isfinite(d)
         j = np.where(found, j, -1)
         bad = np.flatnonzero(found & ~self._facing(k, j, u))
@@ -196,7 +236,7 @@ class KDTreeICP:
             return d, j
         d[bad], j[bad] = np.inf, -1
         n = min(NEIGHBOURS, len(self.points[k]))
-        dn, jn = self._query(k, q[bad], n, dmax)
+        dn, jn = self._query(k, q[bad], n, dmax, workers)
         ok = np.isfinite(dn) & self._facing(k, jn, u[bad, None, :])
         hit, col = ok.any(axis=1), np.argmax(ok, axis=1)
         d[bad[hit]], j[bad[hit]] = dn[hit, col[hit]], jn[hit, col[hit]]

@@ -71,10 +71,10 @@ def test_rough_fits_of_one_object(scene, brute_force, monkeypatch):
     calls = []
     search = icp_kdtree.KDTreeICP._nearest_facing
 
-    def counted(self, k, q, u, group, dmax):
-        d, j = self._query(k, q, 1, dmax)
+    def counted(self, k, q, u, group, dmax, workers):
+        d, j = self._query(k, q, 1, dmax, workers)
         calls.append(int((np.isfinite(d) & ~self._facing(k, np.where(np.isfinite(d), j, -1), u)).sum()))
-        return search(self, k, q, u, group, dmax)
+        return search(self, k, q, u, group, dmax, workers)
 
     monkeypatch.setattr(icp_kdtree.KDTreeICP, "_nearest_facing", counted)
     out = SceneICP(pts, nrm, radii, obs, device="cpu", backend="kdtree")(T0, iterations=10, movable=mask)
@@ -101,3 +101,38 @@ def test_workers_give_the_same_answer(scene, monkeypatch):
     one = SceneICP(pts, nrm, radii, obs, backend="kdtree", workers=1)(T0, iterations=10)
     every = SceneICP(pts, nrm, radii, obs, backend="kdtree", workers=-1)(T0, iterations=10)
     np.testing.assert_array_equal(one, every)
+
+
+def test_scene_spans_are_runs_of_whole_scenes(monkeypatch):
+    monkeypatch.setattr(icp_kdtree, "MIN_SPAN", 3)
+    pb = np.repeat(np.arange(6), [5, 1, 4, 4, 2, 3])  # 19 pairs of 6 scenes
+    for threads in (1, 2, 3, 4, 8):
+        spans = icp_kdtree.scene_spans(pb, threads)
+        assert spans[0][0] == 0 and spans[-1][1] == len(pb) and len(spans) <= threads
+        assert all(a < b == c for (a, b), (c, _) in zip(spans, spans[1:] + [(spans[-1][1], 0)]))
+        assert all(a == 0 or pb[a - 1] != pb[a] for a, _ in spans)  # no scene split between two runs
+    assert icp_kdtree.scene_spans(pb, 2) == [(0, 6), (6, 19)]  # the cut at pair 9 moves back to its scene's start
+    assert icp_kdtree.scene_spans(pb, 4) == [(0, 6), (6, 14), (14, 19)]  # two cuts in scene 0 and 2: one each
+    assert icp_kdtree.scene_spans(pb[:5], 4) == [(0, 5)]  # one scene: one run
+    assert icp_kdtree.scene_spans(pb, 8) == icp_kdtree.scene_spans(pb, 6)  # at most n // MIN_SPAN runs
+    assert icp_kdtree.scene_spans(np.zeros(0, int), 4) == []
+
+
+def test_threads_give_the_same_answer_bit_for_bit(scene, monkeypatch):
+    """The pairs split over threads in runs of whole scenes (every fallback of the search runs in
+    the rough fits): the same poses as one thread, to the last bit."""
+    monkeypatch.setattr(icp_kdtree, "MIN_SPAN", 1)
+    pts, nrm, radii, obs, T = scene
+    T0, mask = _rough(T, np.random.default_rng(4), 9)
+    runs = []
+    split = icp_kdtree.scene_spans
+
+    def spans(pb, threads):
+        runs.append(len(split(pb, threads)))
+        return split(pb, threads)
+
+    monkeypatch.setattr(icp_kdtree, "scene_spans", spans)
+    one = icp_kdtree.KDTreeICP(pts, nrm, radii, obs, threads=1)(T0.copy(), 10, 0.02, mask)
+    three = icp_kdtree.KDTreeICP(pts, nrm, radii, obs, threads=3)(T0.copy(), 10, 0.02, mask)
+    assert max(runs) == 3  # the search did go over three threads
+    np.testing.assert_array_equal(one, three)
