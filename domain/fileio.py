@@ -11,7 +11,7 @@ import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from goalscene.domain.errors import InputFileError
+from goalscene.domain.errors import InputFileError, SceneFormatError
 
 MAX_TEXT_BYTES = 64 * 1024 * 1024  # a text input (PDDL, TOML, JSON, a plan) larger than this is refused
 
@@ -43,6 +43,35 @@ def read_text(path: str | os.PathLike, limit: int = MAX_TEXT_BYTES) -> str:
         raise InputFileError(f"{path}: not UTF-8 text (byte {exc.start})") from None
 
 
+def parse_json(text: str, source: str | os.PathLike):
+    """The JSON document `text` (read from `source`); SceneFormatError (exit 5) for what is not
+    JSON, nests too deep or holds a number Python will not read (over 4300 digits)."""
+    import json
+
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise SceneFormatError(f"{source}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
+    except RecursionError:
+        raise SceneFormatError(f"{source}: JSON nested too deep to read") from None
+    except ValueError as exc:  # an integer of more digits than int() takes
+        raise SceneFormatError(f"{source}: not readable JSON ({str(exc)[:80]})") from None
+
+
+def parse_toml(text: str, source: str | os.PathLike) -> dict:
+    """The TOML document `text` (read from `source`); SceneFormatError (exit 5) as `parse_json`."""
+    import tomllib
+
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneFormatError(f"{source}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise SceneFormatError(f"{source}: TOML nested too deep to read") from None
+    except ValueError as exc:
+        raise SceneFormatError(f"{source}: not readable TOML ({str(exc)[:80]})") from None
+
+
 def make_folder(folder: str | os.PathLike, what: str = "cannot create a folder") -> Path:
     """`folder` and its parents created (an existing folder is fine); a regular file or another
     obstacle in the way is an InputFileError (exit 3) naming what is in the way, as is any other
@@ -67,6 +96,17 @@ def check_writable(path: str | os.PathLike) -> Path:
     if path.is_dir():
         raise InputFileError(f"cannot write {path}: it is a folder")
     return path
+
+
+def check_not_inputs(outputs, inputs, what: str = "--out") -> None:
+    """A UsageError (exit 2) if any of `outputs` is (the same file as) one of `inputs`: a command
+    never writes over a file it reads, whatever the paths' spelling or links."""
+    from goalscene.domain.errors import UsageError
+
+    read = {Path(p).resolve() for p in inputs}
+    for out in outputs:
+        if Path(out).resolve() in read:
+            raise UsageError(f"{what}: writing {out} would replace one of the command's inputs")
 
 
 def atomic_write(path: str | os.PathLike, write: Writer) -> None:

@@ -13,7 +13,6 @@ cross-checks of the two files); this one holds `GoalScene` and `load_goal_scene`
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +20,7 @@ from types import MappingProxyType
 
 from goalscene.domain import TABLETOP_DOMAIN
 from goalscene.domain.errors import SceneFormatError, UnknownObjectError, choices_message
+from goalscene.domain.fileio import parse_toml
 from goalscene.domain.pddl_reader import (  # the PDDL reader's names, importable from here as before
     Fact,
     ProblemText,
@@ -125,10 +125,7 @@ def load_goal_scene(problem: str | Path) -> GoalScene:
     sidecar = sidecar_path(problem)
     text = read_problem_text(problem)
     check_goal_objects(text, str(problem))
-    try:
-        data = tomllib.loads(read_text(sidecar))
-    except tomllib.TOMLDecodeError as exc:
-        raise SceneFormatError(f"{sidecar}: not valid TOML: {exc}") from None
+    data = parse_toml(read_text(sidecar), sidecar)
     where = str(sidecar)
     check_keys(data, {"domain", "frame", "geometry", "object", "pose", "perceived"}, where)
     frame = data.get("frame", "world")

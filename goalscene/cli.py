@@ -81,19 +81,23 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except OSError as exc:  # a file-system refusal no check foresaw: still the input file's problem
         where = f"{exc.filename}: " if exc.filename else ""
-        print(f"goalscene: error: {where}{exc.strerror or exc}", file=sys.stderr)
-        return InputFileError.exit_code
+        return _unforeseen(args, f"{where}{exc.strerror or exc}", InputFileError.exit_code)
     except MemoryError:
-        print("goalscene: error: out of memory (a smaller budget or image may fit)", file=sys.stderr)
-        return OUT_OF_MEMORY
+        return _unforeseen(args, "out of memory (a smaller budget or image may fit)", OUT_OF_MEMORY)
     except Exception as exc:  # a bug: one line, and the traceback only when asked for
         if os.environ.get("GOALSCENE_TRACEBACK"):
             raise
-        print(
-            f"goalscene: error: internal error, {type(exc).__name__}: {exc} (a bug; GOALSCENE_TRACEBACK=1 shows where)",
-            file=sys.stderr,
-        )
-        return INTERNAL_ERROR
+        message = f"internal error, {type(exc).__name__}: {str(exc)[:300]} (a bug; GOALSCENE_TRACEBACK=1 shows where)"
+        return _unforeseen(args, message, INTERNAL_ERROR)
+
+
+def _unforeseen(args: argparse.Namespace, message: str, code: int) -> int:
+    """An error no command turned into its own line: one line on stderr, and with --json the
+    error object on stdout too (as the commands print theirs)."""
+    print(f"goalscene: error: {message}", file=sys.stderr)
+    if getattr(args, "json", False):
+        print(json.dumps({"status": "error", "error": message, "exit_code": code}, indent=2))
+    return code
 
 
 if __name__ == "__main__":

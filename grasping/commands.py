@@ -93,15 +93,15 @@ def load_world(arg: str, models: Path | None):
     if path.suffix == ".json":
         if models is None:
             raise UsageError("an estimate needs --models DIR (the folder of its objects' meshes)")
-        from goalscene.domain.fileio import read_text
+        from goalscene.domain.fileio import parse_json, read_text
         from goalscene.domain.types import ObjectRole
         from goalscene.grasping.world import facing_robot, lowest_and_footprint, scene_from_estimate
         from goalscene.perception.plugin import estimate_from_dict
 
-        try:
-            estimate = estimate_from_dict(json.loads(read_text(path)), source=str(path))
-        except json.JSONDecodeError as exc:
-            raise SceneFormatError(f"{path}: not valid JSON: {exc}") from None
+        data = parse_json(read_text(path), path)
+        if not isinstance(data, dict):
+            raise SceneFormatError(f"{path}: expected a JSON object (a `goalscene perceive` estimate)")
+        estimate = estimate_from_dict(data, source=str(path))
         if not estimate.objects:
             raise SceneFormatError(f"{path}: the estimate has no objects")
         scene = scene_from_estimate(estimate, _model_geometries(estimate, models))
@@ -210,7 +210,8 @@ def cmd_grasps(args) -> int:
     import numpy as np
 
     from goalscene.domain.errors import GraspError, UnknownObjectError, UsageError, choices_message
-    from goalscene.domain.fileio import check_writable
+    from goalscene.domain.fileio import check_not_inputs, check_writable
+    from goalscene.domain.scenefile import sidecar_path
     from goalscene.domain.types import Scene
     from goalscene.grasping import first_feasible, rank_grasps, world_checker
     from goalscene.grasping.figure import write_figure
@@ -224,6 +225,15 @@ def cmd_grasps(args) -> int:
         check_writable(args.png)
         make_folder(args.png.parent, f"cannot write {args.png}")
     scene, T_wb, hand_picked, label, default_png, note = load_world(args.input, args.models)
+    inputs = [Path(args.input), *[o.geometry.mesh for o in scene.objects if o.geometry.mesh is not None]]
+    if Path(args.input).suffix != ".json":  # a goal scene, by path or by name
+        from goalscene.problems import resolve_problem
+
+        problem = resolve_problem(args.input)
+        inputs += [problem, sidecar_path(problem)]
+    if args.models is not None:
+        inputs += [p for p in args.models.iterdir() if p.is_file()]
+    check_not_inputs([args.png or default_png], inputs, "--png")
     for n in [*(args.object or []), *args.gone, *([args.last] if args.last else [])]:
         scene.get(n)  # UnknownObjectError listing the objects
     present = [n for n in movable_names(scene) if n not in args.gone]

@@ -34,7 +34,14 @@ import numpy as np
 
 from goalscene.domain.errors import InputFileError, SceneFormatError
 from goalscene.domain.types import CameraIntrinsics, Pose
-from goalscene.perception.frame_fields import checked_rotation, get_field, get_number, load_json, note_projected
+from goalscene.perception.frame_fields import (
+    check_intrinsics,
+    checked_rotation,
+    get_field,
+    get_number,
+    load_json,
+    note_projected,
+)
 from goalscene.perception.frames import Frame, ObjectInfo
 from goalscene.perception.png16 import read_png16
 
@@ -113,7 +120,9 @@ class BopScene:
             raise InputFileError(f"depth image {depth_path} is missing")
         depth = read_png16(depth_path).astype(np.float32) * np.float32(scale_mm / 1000.0)
         h, w = depth.shape
-        intrinsics = CameraIntrinsics(float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]), w, h)
+        intrinsics = check_intrinsics(
+            CameraIntrinsics(float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]), w, h), f"{cw}[{key}]"
+        )
         gt: dict[str, Pose] = {}
         paths: dict[str, Path] = {}
         infos: dict[str, ObjectInfo] = {}

@@ -92,7 +92,7 @@ def write_csv(path: Path, rows: list[dict]) -> None:
 def cmd_eval_pose(args) -> int:
     from goalscene.domain.errors import UsageError
     from goalscene.domain.fileio import check_writable, make_folder
-    from goalscene.perception.frames import load_frame
+    from goalscene.perception.frames import check_outputs, load_frame
 
     check_device(args.device)
     repeated = sorted({n for n in args.objects or [] if args.objects.count(n) > 1})
@@ -110,6 +110,8 @@ def cmd_eval_pose(args) -> int:
         make_folder(args.workdir, "cannot create the --workdir folder")
     with data_notes():
         frames = [(str(f), load_frame(f)) for f in args.frames]
+    for _, frame in frames if args.csv is not None else ():
+        check_outputs(frame, args.csv, option="--csv")
     est = estimator_from_args(args)
     with tempfile.TemporaryDirectory(prefix="goalscene-synth-") as tmp:
         if args.synthetic > 0:
@@ -145,8 +147,17 @@ def _eval_bop(args) -> int:
 
     if len(args.frames) != 1 or args.synthetic or args.objects:
         raise UsageError("--split takes one BOP dataset folder, and no --synthetic or --objects")
+    dataset = Path(args.frames[0]).resolve()
+    if args.csv is not None and any(
+        Path(args.csv).resolve().is_relative_to(dataset / part) for part in (args.split, "models")
+    ):
+        raise UsageError(f"--csv {args.csv}: write the results outside the dataset's {args.split}/ and models/ folders")
     with data_notes():
         targets = dataset_targets(args.frames[0], args.split, args.targets)
+    if not targets:
+        from goalscene.domain.errors import SceneFormatError
+
+        raise SceneFormatError(f"{args.frames[0]}: its {args.split} split has no image with targets or ground truth")
     est = estimator_from_args(args)
     bar = tqdm(total=len(targets), desc="images", unit="image", file=sys.stderr, disable=args.quiet, position=0)
 

@@ -18,9 +18,12 @@ FOCAL_PX = 140.0  # FilterParams.focal: the likelihood's target focal length [px
 
 MAX_PARTICLES = 20000  # bounds the memory one estimate asks for (the defaults are 40-625)
 MAX_ITERATIONS = 100000
+MAX_SYNTHETIC = 1000  # synthetic scenes one eval-pose makes
 
 
-def _int_at_least(lo: int, hi: int | None = None):
+def int_in(lo: int, hi: int | None = None):
+    """The argparse type of an integer option in lo..hi (no upper bound if hi is None)."""
+
     def parse(text: str) -> int:
         try:
             v = int(text)
@@ -36,7 +39,7 @@ def _int_at_least(lo: int, hi: int | None = None):
     return parse
 
 
-non_negative_int = _int_at_least(0)
+non_negative_int = int_in(0)
 """The argparse type of every `--seed` (numpy's default_rng takes no negative seed) and every count
 that may be 0: anything else is a one-line usage error (exit 2)."""
 
@@ -99,14 +102,14 @@ def add_estimator_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", default="cpu", help="Warp device for the likelihood: cpu, cuda, cuda:0")
     p.add_argument(
         "--particles",
-        type=_int_at_least(2, MAX_PARTICLES),
+        type=int_in(2, MAX_PARTICLES),
         default=None,
         metavar="N",
         help=f"particles, 2..{MAX_PARTICLES} (default: the device's, FilterParams.for_device: 40 on the CPU, 100 on CUDA; run: 50)",
     )
     p.add_argument(
         "--iterations",
-        type=_int_at_least(1, MAX_ITERATIONS),
+        type=int_in(1, MAX_ITERATIONS),
         default=None,
         metavar="N",
         help=f"filter iterations, 1..{MAX_ITERATIONS} (default: the device's: 30 on the CPU, 60 on CUDA; run: 40)",

@@ -19,11 +19,13 @@ from pathlib import Path
 from goalscene.perception.cmd_eval import cmd_eval_pose, evaluate, format_table, synthetic_frames, write_csv
 from goalscene.perception.cmd_options import (
     FOCAL_PX,
+    MAX_SYNTHETIC,
     add_estimator_options,
     check_device,
     configure_warp,
     data_notes,
     estimator_from_args,
+    int_in,
     non_negative_int,
     run_estimator,
 )
@@ -83,7 +85,13 @@ def register(subparsers) -> None:
         "else every ground-truth object)",
     )
     e.add_argument("--objects", nargs="+", metavar="NAME", help="objects to estimate (default: all with ground truth)")
-    e.add_argument("--synthetic", type=non_negative_int, default=0, metavar="N", help="also N seeded synthetic scenes")
+    e.add_argument(
+        "--synthetic",
+        type=int_in(0, MAX_SYNTHETIC),
+        default=0,
+        metavar="N",
+        help=f"also N seeded synthetic scenes, 0..{MAX_SYNTHETIC}",
+    )
     e.add_argument(
         "--ycb-models",
         type=Path,

@@ -12,14 +12,13 @@ and a `RotationProjectedWarning` says so once per file where one was more than `
 
 from __future__ import annotations
 
-import json
 import warnings
 from pathlib import Path
 
 import numpy as np
 
 from goalscene.domain.errors import SceneFormatError
-from goalscene.domain.fileio import read_text
+from goalscene.domain.fileio import parse_json, read_text
 from goalscene.domain.types import Pose
 
 ROTATION_TOLERANCE = 1e-2  # largest |(R R^T - I)_ij| projected onto SO(3); beyond it, an error
@@ -108,8 +107,19 @@ def get_pose(value, where: str, key: str, projected: list[float] | None = None) 
 def load_json(path: Path):
     """The JSON document in `path`: InputFileError if it cannot be read as UTF-8 text (exit 3),
     SceneFormatError if it is not JSON (exit 5)."""
-    text = read_text(path)
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise SceneFormatError(f"{path}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
+    return parse_json(read_text(path), path)
+
+
+MAX_FOCAL = 1e5  # [px] beyond any depth camera's focal length (570-1070 px for the usual ones)
+
+
+def check_intrinsics(k, where: str):
+    """`k` (a CameraIntrinsics) unless its numbers are beyond any camera's: a focal length over
+    MAX_FOCAL px, a principal point more than an image's size outside it (SceneFormatError)."""
+    if not (k.fx <= MAX_FOCAL and k.fy <= MAX_FOCAL):
+        raise SceneFormatError(f"{where}: focal lengths {k.fx:g}, {k.fy:g} px are beyond {MAX_FOCAL:g} px")
+    if not (-k.width <= k.cx <= 2 * k.width and -k.height <= k.cy <= 2 * k.height):
+        raise SceneFormatError(
+            f"{where}: principal point ({k.cx:g}, {k.cy:g}) px is far outside the {k.width}x{k.height} image"
+        )
+    return k

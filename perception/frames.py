@@ -49,6 +49,7 @@ from goalscene.perception.frame_fields import (
     ROTATION_NOTE,
     ROTATION_TOLERANCE,
     RotationProjectedWarning,
+    check_intrinsics,
     get_field,
     get_number,
     get_pose,
@@ -163,6 +164,7 @@ def read_frame(folder: str | os.PathLike) -> Frame:
         width,
         height,
     )
+    check_intrinsics(intrinsics, iw)
 
     if "depth" in meta:
         name = meta["depth"]
@@ -291,9 +293,6 @@ def load_frame(spec: str | os.PathLike) -> Frame:
 def check_outputs(frame: Frame, *outputs: str | os.PathLike, option: str = "--out") -> None:
     """A UsageError (exit 2) if writing any of `outputs` would replace a file `frame` was read from
     (its frame.json, depth image or a mesh): a run never overwrites its own input."""
-    from goalscene.domain.errors import UsageError
+    from goalscene.domain.fileio import check_not_inputs
 
-    inputs = {Path(p).resolve() for p in (*frame.input_files, *frame.model_paths.values())}
-    for out in outputs:
-        if Path(out).resolve() in inputs:
-            raise UsageError(f"{option}: writing {out} would replace an input of the frame {frame.source}")
+    check_not_inputs(outputs, (*frame.input_files, *frame.model_paths.values()), option)

@@ -176,10 +176,23 @@ def estimate_from_dict(d: dict, source: str = "estimate") -> SceneEstimate:
         except (TypeError, ValueError) as exc:
             raise SceneFormatError(f"{source}: {what}: not a rigid transform ({exc})") from None
 
+    def name(o) -> str:
+        if not isinstance(o.get("name"), str) or not o["name"]:
+            raise SceneFormatError(f"{source}: an object's 'name' must be a non-empty string, got {o.get('name')!r}")
+        return o["name"]
+
+    if not isinstance(d, dict):
+        raise SceneFormatError(f"{source}: expected a JSON object (a `goalscene perceive` estimate)")
+    if "objects" not in d:
+        raise SceneFormatError(f"{source}: missing field 'objects'")
+    if not isinstance(d["objects"], list):
+        raise SceneFormatError(f"{source}: field 'objects' must be a list")
+    if not all(isinstance(o, dict) for o in d["objects"]):
+        raise SceneFormatError(f"{source}: every entry of 'objects' must be an object")
     try:
         objs = tuple(
             ObjectEstimate(
-                o["name"],
+                name(o),
                 pose(o["T_camera_object"], f"object {o['name']!r} T_camera_object"),
                 pose(o["T_world_object"], f"object {o['name']!r} T_world_object"),
                 _finite(o["spread_translation"]),

@@ -50,12 +50,21 @@ def _png_unfilter(raw: bytes, height: int, stride: int, bpp: int) -> np.ndarray:
 
 
 def read_png16(path: Path) -> np.ndarray:
-    """A 16-bit (or 8-bit) grayscale PNG as (H, W) uint16."""
+    """A 16-bit grayscale PNG (a depth image: 8 bits hold no useful range) as (H, W) uint16;
+    SceneFormatError for any other image (a JPEG or TIFF named .png, colour, 8 bits, a palette)."""
     path = Path(path)
     try:
         blob = path.read_bytes()
     except OSError as exc:
         raise InputFileError(f"cannot read {path}: {exc.strerror or exc}") from None
+    if blob[:8] != b"\x89PNG\r\n\x1a\n" or blob[12:16] != b"IHDR" or len(blob) < 33:
+        raise SceneFormatError(f"{path}: not a PNG file")
+    bits, colour = blob[24], blob[25]
+    if (bits, colour) != (16, 0):
+        raise SceneFormatError(
+            f"{path}: a depth PNG must be 16-bit grayscale, got {bits}-bit colour type {colour} "
+            "(0 gray, 2 RGB, 3 palette, 4 gray+alpha, 6 RGBA)"
+        )
     try:
         from PIL import Image  # fast path where Pillow is installed
 

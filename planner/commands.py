@@ -108,7 +108,7 @@ def _sidecar_domain(sidecar: Path) -> str | None:
 
     try:
         value = tomllib.loads(sidecar.read_text()).get("domain")
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+    except (OSError, ValueError, RecursionError):  # TOMLDecodeError is a ValueError; load_goal_scene says why
         return None
     return str((sidecar.parent / value).resolve()) if isinstance(value, str) else None
 

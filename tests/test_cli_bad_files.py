@@ -197,3 +197,84 @@ def test_what_an_engine_cannot_read_is_a_pddl_error_not_a_planner_failure(engine
     (tmp_path / "d.pddl").write_text(numeric.replace(":typing)", ":typing :numeric-fluents)", 1))
     err = one_line_error(["plan", problem, "--domain", tmp_path / "d.pddl", "--engine", engine], 4, capsys)
     assert f"{engine} rejected the domain or problem" in err
+
+
+def test_no_command_writes_over_a_file_it_reads(frame, tmp_path, capsys):
+    est = tmp_path / "est.json"
+    assert main(["perceive", str(frame), "--objects", "025_mug", "--out", str(est), *GT]) == 0
+    capsys.readouterr()
+    before = {p: p.read_bytes() for p in (est, frame / "frame.json")}
+    models = frame.parent / "models"
+    one_line_error(["grasps", est, "--models", models, "--png", est, "--no-cache"], 2, capsys)
+    one_line_error(["grasps", est, "--models", models, "--png", models / "025_mug.obj", "--no-cache"], 2, capsys)
+    one_line_error(["eval-pose", frame, "--csv", frame / "frame.json", *GT], 2, capsys)
+    problem = _scene_copy(tmp_path)
+    one_line_error(["grasps", problem, "--png", problem.with_suffix(".scene.toml"), "--no-cache"], 2, capsys)
+    ground = ["ground", YCBV_FRAME, "--goal", "ycbv_stack", "--out", tmp_path / "g", *GT]
+    assert main([str(a) for a in ground]) == 0
+    capsys.readouterr()
+    grounded = tmp_path / "g" / "problem.pddl"
+    text = grounded.read_text()
+    regrounded = ["ground", YCBV_FRAME, "--goal", grounded, "--out", tmp_path / "g", *GT]
+    assert "would replace one of the command's inputs" in one_line_error(regrounded, 2, capsys)
+    assert grounded.read_text() == text and all(p.read_bytes() == b for p, b in before.items())
+
+
+def test_json_nested_too_deep_or_with_huge_numbers_is_a_format_error(frame, tmp_path, capsys):
+    meta = json.loads((frame / "frame.json").read_text())
+    argv = ["perceive", frame, "--objects", "025_mug", "--out", tmp_path / "e.json", *GT]
+    (frame / "frame.json").write_text("[" * 100000 + "]" * 100000)
+    assert "nested too deep" in one_line_error(argv, 5, capsys)
+    (frame / "frame.json").write_text(json.dumps(meta).replace('"width": 640', '"width": ' + "9" * 5000))
+    assert "not readable JSON" in one_line_error(argv, 5, capsys)
+    (frame / "frame.json").write_text(json.dumps({**meta, "intrinsics": {**meta["intrinsics"], "fx": 1e12}}))
+    assert "beyond 100000 px" in one_line_error(argv, 5, capsys)
+    (frame / "frame.json").write_text(json.dumps({**meta, "intrinsics": {**meta["intrinsics"], "cx": -1e9}}))
+    assert "far outside" in one_line_error(argv, 5, capsys)
+    problem = _scene_copy(tmp_path)
+    sidecar = problem.with_suffix(".scene.toml")
+    sidecar.write_text(sidecar.read_text() + "\n[deep]\nx = " + "[" * 5000 + "]" * 5000 + "\n")
+    assert one_line_error(["plan", problem], 5, capsys)
+
+
+def test_an_estimate_object_without_a_string_name_is_a_format_error(tmp_path, capsys):
+    assert main(["perceive", str(YCBV_FRAME), "--objects", "025_mug", "--out", str(tmp_path / "e.json"), *GT]) == 0
+    doc = json.loads((tmp_path / "e.json").read_text())
+    doc["objects"][0]["name"] = 7
+    (tmp_path / "bad.json").write_text(json.dumps(doc))
+    capsys.readouterr()
+    argv = ["ground", YCBV_FRAME, "--goal", "ycbv_stack", "--out", tmp_path / "g", "--poses", tmp_path / "bad.json"]
+    assert "'name' must be a non-empty string, got 7" in one_line_error(argv, 5, capsys)
+
+
+def test_a_depth_png_must_be_16_bit_grayscale(frame, tmp_path, capsys):
+    from PIL import Image
+
+    argv = ["perceive", frame, "--objects", "025_mug", "--out", tmp_path / "e.json", *GT]
+    depth = np.array(Image.open(frame / "depth.png"))
+    Image.fromarray((depth // 256).astype(np.uint8)).save(frame / "depth.png")
+    assert "must be 16-bit grayscale, got 8-bit" in one_line_error(argv, 5, capsys)
+    Image.fromarray((depth // 256).astype(np.uint8)).convert("RGB").save(frame / "depth.png", format="JPEG")
+    assert "not a PNG file" in one_line_error(argv, 5, capsys)
+
+
+def test_a_bop_split_with_nothing_to_evaluate_is_an_error_and_keeps_the_csv(tmp_path, capsys):
+    (tmp_path / "ds" / "test" / "000001").mkdir(parents=True)
+    (tmp_path / "ds" / "test" / "000001" / "scene_camera.json").write_text("{}")
+    csv = tmp_path / "r.csv"
+    csv.write_text("earlier")
+    argv = ["eval-pose", tmp_path / "ds", "--split", "test", "--csv", csv, *GT]
+    assert "no image with targets or ground truth" in one_line_error(argv, 5, capsys)
+    assert csv.read_text() == "earlier"
+    with pytest.raises(SystemExit):
+        main(["eval-pose", "--synthetic", "100000000", *GT])
+    assert "0..1000" in capsys.readouterr().err
+
+
+def test_an_unforeseen_error_with_json_still_prints_the_error_object(monkeypatch, capsys):
+    from goalscene.planner import commands
+
+    monkeypatch.setattr(commands, "cmd_plan", lambda args: [][1])
+    assert main(["plan", "seed", "--json"]) == 70
+    out = capsys.readouterr().out
+    assert json.loads(out)["exit_code"] == 70 and "IndexError" in json.loads(out)["error"]

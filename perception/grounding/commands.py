@@ -25,16 +25,11 @@ def register(subparsers) -> None:
 
 
 def _read_estimate(path: Path):
-    import json
-
     from goalscene.domain.errors import SceneFormatError
-    from goalscene.domain.scenefile import read_text
+    from goalscene.domain.fileio import parse_json, read_text
     from goalscene.perception.plugin import estimate_from_dict
 
-    try:
-        data = json.loads(read_text(path))
-    except json.JSONDecodeError as exc:
-        raise SceneFormatError(f"{path}: not valid JSON: {exc}") from None
+    data = parse_json(read_text(path), path)
     if not isinstance(data, dict):
         raise SceneFormatError(f"{path}: expected a JSON object (a `goalscene perceive` estimate)")
     return estimate_from_dict(data, source=str(path))
@@ -59,8 +54,8 @@ def _models_to_perceive(goal_scene) -> list[str]:
 
 
 def cmd_ground(args) -> int:
-    from goalscene.domain.fileio import check_writable
-    from goalscene.domain.scenefile import load_goal_scene
+    from goalscene.domain.fileio import check_not_inputs, check_writable
+    from goalscene.domain.scenefile import load_goal_scene, sidecar_path
     from goalscene.perception.frames import check_outputs, load_frame
     from goalscene.perception.grounding import GroundedProblem, ground
     from goalscene.perception.grounding.drawing import scene_graph_png
@@ -71,7 +66,11 @@ def cmd_ground(args) -> int:
     for path in (*GroundedProblem.paths(args.out), png):  # a folder in the way: before any perception
         check_writable(path)
     frame = load_frame(args.frame)
-    check_outputs(frame, *GroundedProblem.paths(args.out), png)
+    outputs = (*GroundedProblem.paths(args.out), png)
+    check_outputs(frame, *outputs)
+    meshes = [o.geometry.mesh for o in goal_scene.initial.objects if o.geometry.mesh is not None]
+    goal = resolve_problem(args.goal)
+    check_not_inputs(outputs, [goal, sidecar_path(goal), *meshes, *([args.poses] if args.poses else [])])
     if args.poses is not None:
         estimate = _read_estimate(args.poses)
     else:
