@@ -10,6 +10,7 @@ import stat
 import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from goalscene.domain.errors import InputFileError, SceneFormatError
 
@@ -48,28 +49,25 @@ def parse_json(text: str, source: str | os.PathLike):
     JSON, nests too deep or holds a number Python will not read (over 4300 digits)."""
     import json
 
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise SceneFormatError(f"{source}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
-    except RecursionError:
-        raise SceneFormatError(f"{source}: JSON nested too deep to read") from None
-    except ValueError as exc:  # an integer of more digits than int() takes
-        raise SceneFormatError(f"{source}: not readable JSON ({str(exc)[:80]})") from None
+    return _parse(json.loads, json.JSONDecodeError, "JSON", text, source)
 
 
 def parse_toml(text: str, source: str | os.PathLike) -> dict:
     """The TOML document `text` (read from `source`); SceneFormatError (exit 5) as `parse_json`."""
     import tomllib
 
+    return _parse(tomllib.loads, tomllib.TOMLDecodeError, "TOML", text, source)
+
+
+def _parse(loads: Callable[[str], object], decode_error: type[Exception], kind: str, text: str, source) -> Any:
     try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SceneFormatError(f"{source}: not valid TOML: {exc}") from None
+        return loads(text)
+    except decode_error as exc:
+        raise SceneFormatError(f"{source}: not valid {kind}: {str(exc)[:200]}") from None
     except RecursionError:
-        raise SceneFormatError(f"{source}: TOML nested too deep to read") from None
-    except ValueError as exc:
-        raise SceneFormatError(f"{source}: not readable TOML ({str(exc)[:80]})") from None
+        raise SceneFormatError(f"{source}: {kind} nested too deep to read") from None
+    except ValueError as exc:  # an integer of more digits than int() takes
+        raise SceneFormatError(f"{source}: not readable {kind} ({str(exc)[:80]})") from None
 
 
 def make_folder(folder: str | os.PathLike, what: str = "cannot create a folder") -> Path:
