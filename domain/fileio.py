@@ -132,10 +132,21 @@ def atomic_write_all(files: Sequence[tuple[str | os.PathLike, Writer]]) -> None:
             os.close(fd)
             temps.append(Path(name))
             write(temps[-1])
+            os.chmod(temps[-1], _file_mode(path))  # mkstemp's 0600 would make every output private
         _rename_all(temps, targets)
     finally:
         for tmp in temps:
             tmp.unlink(missing_ok=True)
+
+
+def _file_mode(path: Path) -> int:
+    """The permissions a replaced file keeps; a new file gets what open() would give it (0666 less the umask)."""
+    try:
+        return stat.S_IMODE(path.stat().st_mode)
+    except OSError:
+        mask = os.umask(0)
+        os.umask(mask)
+        return 0o666 & ~mask
 
 
 def _rename_all(temps: list[Path], targets: list[Path]) -> None:

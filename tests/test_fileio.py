@@ -104,3 +104,19 @@ def test_atomic_write_all_puts_the_old_files_back_when_a_rename_fails(tmp_path, 
         fileio.atomic_write_all([(a, lambda p: p.write_text("new a")), (b, lambda p: p.write_text("new b"))])
     assert (a.read_text(), b.read_text()) == ("old a", "old b")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt", "b.txt"]
+
+
+def test_atomic_writes_give_new_files_the_usual_mode_and_keep_an_old_files(tmp_path):
+    import os
+    import stat
+
+    mask = os.umask(0o022)
+    try:
+        atomic_write(tmp_path / "new.txt", lambda p: p.write_text("x"))
+        assert stat.S_IMODE((tmp_path / "new.txt").stat().st_mode) == 0o644  # not mkstemp's 0600
+        (tmp_path / "old.txt").write_text("x")
+        (tmp_path / "old.txt").chmod(0o640)
+        atomic_write(tmp_path / "old.txt", lambda p: p.write_text("y"))
+        assert stat.S_IMODE((tmp_path / "old.txt").stat().st_mode) == 0o640
+    finally:
+        os.umask(mask)
