@@ -12,6 +12,7 @@ from goalscene.domain.errors import InvalidPlanError
 from goalscene.domain.scenefile import read_text
 from goalscene.domain.types import Action, Plan
 
+SHOWN = 120  # characters of a bad line an error message quotes
 _LINE = re.compile(r"^(?:\d+(?:\.\d+)?\s*:\s*)?\(\s*([^()\s]+)((?:\s+[^()\s]+)*)\s*\)\s*(?:\[[^\]]*\])?$")
 
 
@@ -24,7 +25,9 @@ def parse_plan(text: str, source: str = "<plan>") -> Plan:
             continue
         match = _LINE.match(line)
         if not match:
-            raise InvalidPlanError(f"{source}: line {lineno}: expected '(action arg ...)', got {raw.strip()!r}")
+            got = raw.strip()
+            shown = repr(got) if len(got) <= SHOWN else f"{got[:SHOWN]!r}... ({len(got)} characters)"
+            raise InvalidPlanError(f"{source}: line {lineno}: expected '(action arg ...)', got {shown}")
         actions.append(Action(match.group(1).lower(), tuple(a.lower() for a in match.group(2).split())))
     return Plan(tuple(actions))
 

@@ -278,3 +278,10 @@ def test_an_unforeseen_error_with_json_still_prints_the_error_object(monkeypatch
     assert main(["plan", "seed", "--json"]) == 70
     out = capsys.readouterr().out
     assert json.loads(out)["exit_code"] == 70 and "IndexError" in json.loads(out)["error"]
+
+
+def test_a_bad_plan_line_is_quoted_short(tmp_path, capsys):
+    problem = _scene_copy(tmp_path)
+    (tmp_path / "plan.txt").write_text("x" * 2_000_000 + "\n")
+    err = one_line_error(["validate", problem, tmp_path / "plan.txt"], 9, capsys)
+    assert "(2000000 characters)" in err and len(err) < 400
