@@ -51,12 +51,12 @@ def _jsonable(x):
 PREVIOUS_RUN = ".previous-run"  # an earlier run's files, set aside until this run's result is written
 
 
+_RUN_NAMES = ("run.json", "report.png", "plans", "models")  # with step-NN/: a run's entries
+
+
 def _run_entries(root: Path) -> list[Path]:
     """The files and folders of a run in `root` (the module docstring's), not anything else there."""
     return sorted(p for p in root.iterdir() if p.name in _RUN_NAMES or p.name.startswith("step-"))
-
-
-_RUN_NAMES = ("run.json", "report.png", "plans", "models")
 
 
 class RunFolder:

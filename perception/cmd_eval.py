@@ -8,7 +8,14 @@ import sys
 import tempfile
 from pathlib import Path
 
-from goalscene.perception.cmd_options import budget_cut, check_device, data_notes, estimator_from_args, run_estimator
+from goalscene.perception.cmd_options import (
+    budget_cut,
+    check_device,
+    check_unique_objects,
+    data_notes,
+    estimator_from_args,
+    run_estimator,
+)
 from goalscene.perception.frames import atomic_write
 
 
@@ -95,9 +102,7 @@ def cmd_eval_pose(args) -> int:
     from goalscene.perception.frames import check_outputs, load_frame
 
     check_device(args.device)
-    repeated = sorted({n for n in args.objects or [] if args.objects.count(n) > 1})
-    if repeated:
-        raise UsageError(f"--objects names {', '.join(repeated)} more than once")
+    check_unique_objects(args.objects)
     if args.csv is not None:  # a folder in the way is found before the estimates, not after them
         check_writable(args.csv)
     if args.split is not None:

@@ -55,6 +55,15 @@ def check_device(name: str) -> None:
         raise UnknownChoiceError(f"unknown device {name!r}; valid: cpu, cuda, cuda:N")
 
 
+def check_unique_objects(names) -> None:
+    """A UsageError (exit 2) if `--objects` names an object more than once."""
+    from goalscene.domain.errors import UsageError
+
+    repeated = sorted({n for n in names or () if list(names).count(n) > 1})
+    if repeated:
+        raise UsageError(f"--objects names {', '.join(repeated)} more than once")
+
+
 def check_device_present(name: str) -> None:
     """An UnknownChoiceError (exit 11) if `name` is a CUDA device this machine does not have (no
     driver, or fewer devices), naming the devices there are; starts Warp."""

@@ -9,7 +9,14 @@ from pathlib import Path
 
 import numpy as np
 
-from goalscene.perception.cmd_options import budget_cut, check_device, data_notes, estimator_from_args, run_estimator
+from goalscene.perception.cmd_options import (
+    budget_cut,
+    check_device,
+    check_unique_objects,
+    data_notes,
+    estimator_from_args,
+    run_estimator,
+)
 
 PERCEIVE_EPILOG = (
     "No uncertainty is printed: the particle filter's final set is tempered to a fixed effective sample "
@@ -123,8 +130,9 @@ def _png_bytes(panels: ResidualPanels) -> bytes:
 
 
 def output_paths(out: Path) -> tuple[Path, Path]:
-    """(the estimate's JSON, its picture beside it): `out` and `out` with the suffix .png; a
-    UsageError (exit 2) for an `out` that is a folder, no file name, or itself a .png."""
+    """(the estimate's JSON, its picture beside it): `out` and `out` with the suffix .png; an
+    InputFileError (exit 3) for an `out` that is a folder or no file name, a UsageError (exit 2) for one
+    that is itself a .png."""
     from goalscene.domain.errors import UsageError
     from goalscene.domain.fileio import check_writable
 
@@ -137,15 +145,12 @@ def output_paths(out: Path) -> tuple[Path, Path]:
 def cmd_perceive(args) -> int:
     import json
 
-    from goalscene.domain.errors import UsageError
     from goalscene.domain.fileio import atomic_write_all
     from goalscene.perception.frames import check_outputs, load_frame, load_meshes
     from goalscene.perception.plugin import estimate_to_dict
 
     check_device(args.device)
-    repeated = sorted({n for n in args.objects if args.objects.count(n) > 1})
-    if repeated:
-        raise UsageError(f"--objects names {', '.join(repeated)} more than once")
+    check_unique_objects(args.objects)
     out, png = output_paths(args.out)
     with data_notes():
         frame = load_frame(args.frame)

@@ -19,10 +19,10 @@ def usable_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def cpu_spans(n: int, threads: int) -> list[tuple[int, int]]:
+def cpu_spans(n: int, threads: int, least: int = MIN_PER_SLICE) -> list[tuple[int, int]]:
     """`n` items as at most `threads` contiguous (start, stop) slices of near-equal size, each of
-    at least `MIN_PER_SLICE` items (one slice when n is small)."""
-    parts = max(1, min(int(threads), n // MIN_PER_SLICE))
+    at least `least` items (one slice when n is small)."""
+    parts = max(1, min(int(threads), n // least))
     bounds = [n * i // parts for i in range(parts + 1)]
     return [(bounds[i], bounds[i + 1]) for i in range(parts)]
 

@@ -28,7 +28,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from goalscene.domain.rotations import exp_so3
-from goalscene.perception.cpu_launch import cpu_pool, usable_cores
+from goalscene.perception.cpu_launch import cpu_pool, cpu_spans, usable_cores
 from goalscene.perception.icp import MIN_KEPT, MIN_ROWS, schedule
 
 NEIGHBOURS = 8  # nearest samples tried where the nearest faces away
@@ -42,10 +42,11 @@ MIN_SPAN = 20000  # pairs below which a thread's share of the search costs more 
 def scene_spans(pb: np.ndarray, threads: int) -> list[tuple[int, int]]:
     """Sorted scene ids `pb` as at most `threads` contiguous (start, stop) runs of whole scenes of
     near-equal size, each of at least MIN_SPAN pairs (one run when there are few)."""
-    n = len(pb)
-    parts = max(1, min(int(threads), n // MIN_SPAN))
-    cuts = sorted({0, n, *(int(np.searchsorted(pb, pb[n * i // parts])) for i in range(1, parts))})
-    return [(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
+    if len(pb) == 0:
+        return []
+    # cpu_spans' even slices, each cut moved back to the start of the scene it falls in
+    cuts = sorted({0, len(pb), *(int(np.searchsorted(pb, pb[a])) for a, _ in cpu_spans(len(pb), threads, MIN_SPAN))})
+    return list(zip(cuts[:-1], cuts[1:]))
 
 
 class KDTreeICP:

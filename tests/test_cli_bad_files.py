@@ -91,6 +91,8 @@ def test_nonsensical_estimator_options_are_one_line(frame, tmp_path, capsys):
     err = one_line_error([*argv, "--particles", "4", "--iterations", "2", "--resolution", "0.0001"], 10, capsys)
     assert "resolution 0.0001 leaves fewer than 8 pixels" in err
     assert "is not on this machine" in one_line_error([*argv, "--device", "cuda:63"], 11, capsys)
+    eval_twice = ["eval-pose", frame, "--objects", "025_mug", "025_mug", *GT]
+    assert "--objects names 025_mug more than once" in one_line_error(eval_twice, 2, capsys)
     assert not (tmp_path / "e.json").exists()
 
 
