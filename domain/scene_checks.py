@@ -2,7 +2,8 @@
 
 An object said to rest at a pose symbol (`(pose X q)`) rests there (its lowest point on the slot,
 within `POSE_TOLERANCE`); an object on another movable lies above it, its centre over the lower
-one's footprint; every movable is in exactly one place (on, in or has). `check_declared`: every
+one's footprint; a slot on a surface or in a container lies within that object's box in the world
+(within `SLOT_TOLERANCE`); every movable is in exactly one place (on, in or has). `check_declared`: every
 declared object and symbol has its sidecar entry and every entry a declaration.
 """
 
@@ -17,6 +18,11 @@ from goalscene.domain.pddl_reader import Fact, ProblemText
 from goalscene.domain.types import Geometry, ObjectRole, Pose, Scene, SceneObject
 
 POSE_TOLERANCE = 1e-3  # [m] or [rad]: how closely an initial pose must match its pose symbol
+# A slot's origin lies within its surface's or container's world box, with SLOT_TOLERANCE [m] to
+# spare on every side (a slot may overhang an edge) and SLOT_RISE [m] above it (a tilted slot's
+# origin is its object's origin less the bottom offset, so it may lie well above the top face).
+SLOT_TOLERANCE = 0.05
+SLOT_RISE = 0.3
 
 
 def bottom_offset(geometry: Geometry) -> float:
@@ -70,7 +76,12 @@ def check_declared(
 
 
 def check_initial_world(text: ProblemText, initial: Scene, poses: Mapping[str, Pose], where: str) -> None:
-    """The sidecar's initial poses agree with :init: slot poses match, stacks go upwards."""
+    """The sidecar's initial poses agree with :init: slot poses match, stacks go upwards, slots lie
+    on their surfaces and in their containers."""
+    for predicate, relation in (("pose-on", "on"), ("pose-in", "in")):
+        for q, holder in facts_by(text.init, predicate):
+            if q in poses and holder in initial.names:
+                check_slot_within(q, poses[q], initial.get(holder), relation, where)
     for obj, q in facts_by(text.init, "pose"):
         if obj in initial.names and q in poses:
             T = initial.get(obj).T_world_object
@@ -109,14 +120,39 @@ def check_over(obj: SceneObject, support: SceneObject, where: str) -> None:
     POSE_TOLERANCE)."""
     from goalscene.domain.shapes import geometry_bounds  # STL / OBJ vertices without trimesh
 
-    lo, hi = geometry_bounds(support.geometry)
-    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    T = support.T_world_object
-    xy = (corners @ T.rotation.T + T.translation)[:, :2]
+    xy = world_corners(support)[:, :2]
     centre = (obj.T_world_object.matrix @ np.append(geometry_bounds(obj.geometry).mean(axis=0), 1.0))[:2]
     if np.any(centre < xy.min(axis=0) - POSE_TOLERANCE) or np.any(centre > xy.max(axis=0) + POSE_TOLERANCE):
         raise SceneFormatError(
             f"{where}: object.{obj.name}: :init says (on {obj.name} {support.name}) but its centre "
             f"({centre[0]:.3f}, {centre[1]:.3f}) m is not over {support.name}'s footprint "
             f"(x {xy[:, 0].min():.3f}..{xy[:, 0].max():.3f}, y {xy[:, 1].min():.3f}..{xy[:, 1].max():.3f}) m"
+        )
+
+
+def world_corners(obj: SceneObject) -> np.ndarray:
+    """The 8 corners (8, 3) [m] of `obj`'s model-frame bounding box, placed in the world."""
+    from goalscene.domain.shapes import geometry_bounds  # STL / OBJ vertices without trimesh
+
+    lo, hi = geometry_bounds(obj.geometry)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    T = obj.T_world_object
+    return corners @ T.rotation.T + T.translation
+
+
+def check_slot_within(name: str, slot: Pose, holder: SceneObject, relation: str, where: str) -> None:
+    """SceneFormatError unless slot `name`'s origin lies within the world-aligned box around `holder`'s
+    placed bounding box, SLOT_TOLERANCE [m] to spare on every side and SLOT_RISE above it
+    (`relation`: "on" or "in", for the message). A slot metres below its table or beside its bin is
+    a typing slip, not a scene."""
+    corners = world_corners(holder)
+    lo, hi = corners.min(axis=0) - SLOT_TOLERANCE, corners.max(axis=0) + SLOT_TOLERANCE
+    hi[2] += SLOT_RISE - SLOT_TOLERANCE
+    p = slot.translation
+    if np.any(p < lo) or np.any(p > hi):
+        axis = "xyz"[int(np.argmax(np.maximum(lo - p, p - hi)))]
+        raise SceneFormatError(
+            f"{where}: pose.{name}: :init puts the slot {relation} {holder.name}, but its position "
+            f"({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m is outside {holder.name}'s extent "
+            f"(x {lo[0]:.3f}..{hi[0]:.3f}, y {lo[1]:.3f}..{hi[1]:.3f}, z {lo[2]:.3f}..{hi[2]:.3f}) m along {axis}"
         )

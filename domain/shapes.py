@@ -37,15 +37,26 @@ def geometry_mesh(geometry: Geometry):
 def geometry_bounds(geometry: Geometry) -> np.ndarray:
     """The (2, 3) [min, max] corners [m] of `geometry`'s axis-aligned box in its model frame (a copy).
 
-    The same as `geometry_mesh(geometry).bounds`, but a mesh file that domain.meshio can read is not
-    loaded as a triangle mesh: no trimesh (nor SciPy) is imported for it, which is what the goal-scene
-    cross-check needs. Any other file goes through trimesh, so it fails with `geometry_mesh`'s errors.
+    The same as `geometry_mesh(geometry).bounds`, but without trimesh (nor SciPy), which is what the
+    goal-scene cross-check needs: a primitive's come from its size, and a mesh file that
+    domain.meshio can read is not loaded as a triangle mesh. Any other file goes through trimesh, so it fails with `geometry_mesh`'s errors.
     """
     return _bounds(geometry).copy()
 
 
 @functools.lru_cache(maxsize=128)
 def _bounds(geometry: Geometry) -> np.ndarray:
+    size = geometry.size
+    if geometry.kind in (ShapeKind.BOX, ShapeKind.OPEN_BOX):  # the primitives' boxes, as their meshes have them
+        half = np.array(size[:3]) / 2
+    elif geometry.kind in (ShapeKind.CYLINDER, ShapeKind.OPEN_CYLINDER):
+        half = np.array([size[0], size[0], size[1] / 2])
+    elif geometry.kind is ShapeKind.SPHERE:
+        half = np.full(3, size[0])
+    else:
+        half = None
+    if half is not None:
+        return np.array([-half, half])
     if geometry.kind is ShapeKind.MESH:
         vertices = _mesh_file_vertices(geometry)
         if vertices is not None:

@@ -30,6 +30,21 @@ def _bounds(vertices: np.ndarray) -> np.ndarray:
     return np.array([vertices.min(axis=0), vertices.max(axis=0)])
 
 
+@pytest.mark.parametrize(
+    "kind,size",
+    [
+        ("box", (0.1, 0.2, 0.3)),
+        ("open_box", (0.3, 0.2, 0.12, 0.01)),
+        ("cylinder", (0.05, 0.1)),
+        ("open_cylinder", (0.1, 0.08, 0.005)),
+        ("sphere", (0.05,)),
+    ],
+)
+def test_primitive_bounds_from_their_sizes_are_their_meshes_bounds(kind, size):
+    geometry = Geometry(kind, size)
+    assert np.allclose(geometry_bounds(geometry), geometry_mesh(geometry).bounds, rtol=0, atol=1e-9)
+
+
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
 def test_shipped_meshes_have_trimesh_bounds(path):
     vertices = read_vertices(path)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 
 import numpy as np
@@ -81,6 +82,20 @@ def _copy(tmp_path, scene="seed"):
         ("[pose.q-left]", "[pose.q-nowhere]\nxyz = [0, 0, 0]\n[pose.q-left]", UnknownObjectError, "pose.q-nowhere"),
         ("[geometry.tabletop]", 'colour = "red"\n[geometry.tabletop]', SceneFormatError, "'colour'"),
         ("[object.spray1]", "[object.spray1\n", SceneFormatError, "TOML"),
+        # a free slot metres below its table, beside it, or far above it
+        (
+            "xyz = [0.95, 0.35, 0.75]",
+            "xyz = [0.95, 0.35, -2.25]",
+            SceneFormatError,
+            "pose.q-left: .* on table.* along z",
+        ),
+        (
+            "xyz = [0.95, 0.35, 0.75]",
+            "xyz = [0.95, 0.9, 0.75]",
+            SceneFormatError,
+            "pose.q-left: .* on table.* along y",
+        ),
+        ("xyz = [0.95, 0.35, 0.75]", "xyz = [0.95, 0.35, 1.2]", SceneFormatError, "pose.q-left: .* on table.* along z"),
     ],
 )
 def test_bad_sidecar_names_the_field(tmp_path, old, new, error, field):
@@ -90,7 +105,7 @@ def test_bad_sidecar_names_the_field(tmp_path, old, new, error, field):
     sidecar.write_text(text.replace(old, new, 1))
     with pytest.raises(error) as err:
         load_goal_scene(problem)
-    assert field in str(err.value)
+    assert re.search(field, str(err.value))
 
 
 def test_object_without_sidecar_entry(tmp_path):
@@ -226,6 +241,7 @@ def test_open_cylinder_mesh():
             UnknownObjectError,
             "perceived.pan",
         ),
+        ("xyz = [0.88, 0.30, 0.76]", "xyz = [0.88, 0.60, 0.76]", SceneFormatError, "pose.bin-q1: .* in bin"),
     ],
 )
 def test_bad_container_and_grounding_fields(tmp_path, old, new, error, field):
@@ -235,7 +251,7 @@ def test_bad_container_and_grounding_fields(tmp_path, old, new, error, field):
     sidecar.write_text(text.replace(old, new, 1))
     with pytest.raises(error) as err:
         load_goal_scene(problem)
-    assert field in str(err.value)
+    assert re.search(field, str(err.value))
 
 
 def test_model_names_frame_and_perceived_poses_load():
