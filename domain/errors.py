@@ -108,6 +108,12 @@ class PerceptionBudgetError(PerceptionError):
     exit_code = 16
 
 
+def quoted(value: object, limit: int = 60) -> str:
+    """`value`'s repr for a one-line message, cut to `limit` characters."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def choices_message(kind: str, name: str, valid: list[str] | tuple[str, ...]) -> str:
     """`unknown engine 'x'; valid: a, b, c` — the shape of every unknown-choice message."""
     return f"unknown {kind} {name!r}; valid: {', '.join(sorted(valid))}"

@@ -16,12 +16,18 @@ from typing import ClassVar
 
 import numpy as np
 
+from goalscene.domain.errors import quoted
+
 
 def _frozen_array(a, shape: tuple[int | None, ...] | None = None, dtype=np.float64) -> np.ndarray:
-    arr = np.array(a, dtype=dtype, copy=True)
+    try:
+        arr = np.array(a, dtype=dtype, copy=True)
+    except (TypeError, ValueError):
+        what = f"an array of shape {shape}" if shape is not None else "an array"
+        raise ValueError(f"expected {what} of numbers, got {quoted(a)}") from None
     if shape is not None:
         if arr.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, arr.shape)):
-            raise ValueError(f"expected an array of shape {shape}, got {arr.shape}")
+            raise ValueError(f"expected an array of shape {shape}, got one of shape {arr.shape}")
     arr.setflags(write=False)
     return arr
 
@@ -45,11 +51,12 @@ class Pose:
         if not np.allclose(m[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
             raise ValueError("the last row of a pose matrix must be [0, 0, 0, 1]")
         R = m[:3, :3]
-        off = float(np.abs(R.T @ R - np.eye(3)).max())
-        if off > self.ROTATION_TOLERANCE or np.linalg.det(R) <= 0:
+        with np.errstate(all="ignore"):  # a huge entry overflows to inf, which fails the check below
+            off = float(np.abs(R.T @ R - np.eye(3)).max())
+            det = float(np.linalg.det(R))
+        if not off <= self.ROTATION_TOLERANCE or not det > 0:
             raise ValueError(
-                f"the rotation of a pose matrix must be orthonormal with det +1 (|R^T R - I| = {off:.3g}, "
-                f"det = {np.linalg.det(R):.3g})"
+                f"the rotation of a pose matrix must be orthonormal with det +1 (|R^T R - I| = {off:.3g}, det = {det:.3g})"
             )
         object.__setattr__(self, "matrix", m)
 

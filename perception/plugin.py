@@ -19,15 +19,21 @@ import numpy as np
 from goalscene.domain.errors import (
     ObservationError,
     PerceptionError,
+    SceneFormatError,
     UnknownChoiceError,
     UnknownObjectError,
     choices_message,
+    quoted,
 )
+from goalscene.domain.sidecar_fields import MAX_SIZE
 from goalscene.domain.types import ObjectEstimate, Pose, Scene, SceneEstimate
 from goalscene.perception.frames import Frame
 
 ENTRY_POINT_GROUP = "goalscene.perception"
 DEFAULT_ESTIMATOR = "particle-filter"
+CHAIN_TOLERANCE = (
+    1e-3  # [m] and [rad]: how far an estimate file's T_world_object may be from T_world_camera T_camera_object
+)
 
 
 class Progress(Protocol):
@@ -168,17 +174,34 @@ def estimate_from_dict(d: dict, source: str = "estimate") -> SceneEstimate:
     """The inverse of `estimate_to_dict`: a SceneFormatError (one line, starting with `source`,
     e.g. the file's path) names a missing or bad field, or the object whose pose is not a rigid
     transform (non-finite, or a rotation off orthonormal: `Pose`)."""
-    from goalscene.domain.errors import SceneFormatError
 
     def pose(value, what: str) -> Pose:
         try:
-            return Pose(value)
+            T = Pose(value)
         except (TypeError, ValueError) as exc:
             raise SceneFormatError(f"{source}: {what}: not a rigid transform ({exc})") from None
+        if np.abs(T.translation).max() > MAX_SIZE:
+            raise SceneFormatError(f"{source}: {what}: its translation goes beyond the {MAX_SIZE:g} m a scene may span")
+        return T
+
+    def number(table: dict, key: str, where: str) -> float:
+        try:
+            return _finite(table[key])
+        except (TypeError, ValueError):
+            raise SceneFormatError(
+                f"{source}: {where}field '{key}' must be a finite number, got {quoted(table[key])}"
+            ) from None
+
+    def trace(value) -> tuple[float, ...]:
+        if not isinstance(value, list):
+            raise SceneFormatError(f"{source}: field 'trace' must be a list of numbers, got {quoted(value)}")
+        return tuple(number({"trace": v}, "trace", "an entry of ") for v in value)
 
     def name(o) -> str:
         if not isinstance(o.get("name"), str) or not o["name"]:
-            raise SceneFormatError(f"{source}: an object's 'name' must be a non-empty string, got {o.get('name')!r}")
+            raise SceneFormatError(
+                f"{source}: an object's 'name' must be a non-empty string, got {quoted(o.get('name'))}"
+            )
         return o["name"]
 
     if not isinstance(d, dict):
@@ -195,23 +218,38 @@ def estimate_from_dict(d: dict, source: str = "estimate") -> SceneEstimate:
                 name(o),
                 pose(o["T_camera_object"], f"object {o['name']!r} T_camera_object"),
                 pose(o["T_world_object"], f"object {o['name']!r} T_world_object"),
-                _finite(o["spread_translation"]),
-                _finite(o["spread_rotation"]),
+                number(o, "spread_translation", f"object {o['name']!r} "),
+                number(o, "spread_rotation", f"object {o['name']!r} "),
             )
             for o in d["objects"]
         )
         T_world_camera = pose(d["T_world_camera"], "T_world_camera")
+        for o in objs:
+            _check_chain(o, T_world_camera, source)
         names = [o.name for o in objs]
         repeated = sorted({n for n in names if names.count(n) > 1})
         if repeated:
             raise SceneFormatError(f"{source}: object {', '.join(map(repr, repeated))} is listed more than once")
-        return SceneEstimate(
-            objs, T_world_camera, _finite(d["score"]), tuple(d.get("trace", ())), d.get("estimator", "")
-        )
+        estimator = d.get("estimator", "")
+        if not isinstance(estimator, str):
+            raise SceneFormatError(f"{source}: field 'estimator' must be a string, got {quoted(estimator)}")
+        return SceneEstimate(objs, T_world_camera, number(d, "score", ""), trace(d.get("trace", [])), estimator)
     except KeyError as exc:
         raise SceneFormatError(f"{source}: missing field {exc.args[0]!r}") from None
-    except (TypeError, ValueError) as exc:
-        raise SceneFormatError(f"{source}: bad field ({exc})") from None
+
+
+def _check_chain(o: ObjectEstimate, T_world_camera: Pose, source: str) -> None:
+    """SceneFormatError unless `o`'s two poses agree: T_world_object = T_world_camera T_camera_object
+    within CHAIN_TOLERANCE (a file edited in one of them only, or two estimates spliced together)."""
+    chained = T_world_camera @ o.T_camera_object
+    off = chained.inverse() @ o.T_world_object
+    shift = float(np.linalg.norm(off.translation))
+    turn = float(np.arccos(np.clip((np.trace(off.rotation) - 1.0) / 2.0, -1.0, 1.0)))
+    if shift > CHAIN_TOLERANCE or turn > CHAIN_TOLERANCE:
+        raise SceneFormatError(
+            f"{source}: object {o.name!r}: T_world_object is not T_world_camera @ T_camera_object "
+            f"(off by {1e3 * shift:.1f} mm, {np.degrees(turn):.2f} deg)"
+        )
 
 
 def _finite(value) -> float:

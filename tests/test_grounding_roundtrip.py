@@ -113,10 +113,8 @@ def test_cli_ground_then_plan(tmp_path, capsys):
 def _estimate_json(path: Path, names: list[str]) -> Path:
     from goalscene.perception.plugin import estimate_to_dict
 
-    objs = tuple(
-        ObjectEstimate(n, Pose.from_xyz_rpy((0, 0, 0.5)), Pose.from_xyz_rpy((0.1 * i, 0, 0.025)), 0.0, 0.0)
-        for i, n in enumerate(names)
-    )
+    poses = [Pose.from_xyz_rpy((0.1 * i, 0, 0.025)) for i in range(len(names))]
+    objs = tuple(ObjectEstimate(n, T, T, 0.0, 0.0) for n, T in zip(names, poses))  # the camera at the origin
     path.write_text(json.dumps(estimate_to_dict(SceneEstimate(objs, Pose.identity(), 0.0))))
     return path
 

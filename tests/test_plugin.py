@@ -100,3 +100,59 @@ def test_estimate_with_a_non_rigid_pose_is_a_scene_format_error(field, value, wo
     d["objects"][1][field] = m.tolist()
     with pytest.raises(SceneFormatError, match=rf"^est\.json: object 'b' {field}: not a rigid transform .*{words}"):
         estimate_from_dict(d, source="est.json")
+
+
+@pytest.mark.parametrize(
+    "shift,turn,words",
+    [(0.005, 0.0, r"off by 5\.0 mm, 0\.00 deg"), (0.0, 0.01, r"off by 0\.0 mm, 0\.57 deg"), (2e-4, 2e-4, None)],
+)
+def test_an_estimate_whose_two_poses_disagree_is_a_scene_format_error(shift, turn, words):
+    f = _table_frame(Pose.from_xyz_rpy([0, 0, 1.0], [np.pi, 0, 0]))
+    d = estimate_to_dict(GroundTruthEstimator().estimate(f, ["a", "b"], np.random.default_rng(0)))
+    T = Pose(d["objects"][1]["T_camera_object"]) @ Pose.from_xyz_rpy([shift, 0, 0], [0, 0, turn])
+    d["objects"][1]["T_camera_object"] = T.to_list()
+    if words is None:  # within CHAIN_TOLERANCE: rounding in a hand-edited file
+        assert estimate_from_dict(d, source="est.json").objects[1].name == "b"
+        return
+    with pytest.raises(SceneFormatError, match=rf"^est\.json: object 'b': T_world_object is not .*{words}"):
+        estimate_from_dict(d, source="est.json")
+
+
+@pytest.mark.parametrize(
+    "value,words",
+    [
+        ("abc", r"not a rigid transform \(expected an array of shape \(4, 4\) of numbers, got 'abc'\)"),
+        ([[1, 0, 0, 0]] * 3 + [[0, 0, 1]], r"not a rigid transform \(expected an array .* of numbers, got \[\["),
+        ([[1e308, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], r"not a rigid transform .*orthonormal"),
+        ([[1, 0, 0, 1e300], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], r"its translation goes beyond the 100 m"),
+    ],
+)
+def test_an_estimate_pose_that_is_no_matrix_or_beyond_any_scene_is_one_line(value, words, recwarn):
+    f = _table_frame(Pose.from_xyz_rpy([0, 0, 1.0], [np.pi, 0, 0]))
+    d = estimate_to_dict(GroundTruthEstimator().estimate(f, ["a", "b"], np.random.default_rng(0)))
+    d["objects"][0]["T_camera_object"] = value
+    with pytest.raises(SceneFormatError, match=rf"^est\.json: object 'a' T_camera_object: {words}"):
+        estimate_from_dict(d, source="est.json")
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]  # no overflow warnings printed
+
+
+@pytest.mark.parametrize(
+    "edit,words",
+    [
+        (lambda d: d.update(trace=3), "field 'trace' must be a list of numbers, got 3"),
+        (lambda d: d.update(trace=[0.5, "x"]), "an entry of field 'trace' must be a finite number, got 'x'"),
+        (lambda d: d.update(score="high"), "field 'score' must be a finite number, got 'high'"),
+        (lambda d: d.update(estimator=5), "field 'estimator' must be a string, got 5"),
+        (
+            lambda d: d["objects"][1].update(spread_rotation=[1] * 1000),
+            "object 'b' field 'spread_rotation' .*\\.\\.\\.$",
+        ),
+    ],
+)
+def test_a_bad_estimate_field_is_named_in_its_message(edit, words):
+    f = _table_frame(Pose.from_xyz_rpy([0, 0, 1.0], [np.pi, 0, 0]))
+    d = estimate_to_dict(GroundTruthEstimator().estimate(f, ["a", "b"], np.random.default_rng(0)))
+    edit(d)
+    with pytest.raises(SceneFormatError, match=rf"^est\.json: {words}") as err:
+        estimate_from_dict(d, source="est.json")
+    assert len(str(err.value)) < 200
