@@ -259,3 +259,16 @@ def test_object_off_every_support_is_an_impossible_estimate_not_an_on_fact(dx, t
     # at the table's edge (its footprint still overlapping the table's), it is grounded on the table
     edge, _ = _ground(_shifted(CONFIGS["stack"][0], "a", dx=0.51 if dx > 0 else -0.51), tmp_path / "edge")
     assert "(on a table)" in {str(f) for f in edge.init}
+
+
+def test_two_estimates_sunk_into_each_other_are_never_each_on_the_other(tmp_path):
+    # two 1 cm plates 2 mm apart in height: each one's bottom is within the contact tolerance of the
+    # other's top, but only the higher one can rest on the lower
+    cfg = Config(
+        "sunk",
+        {"plate": "box = [0.1, 0.1, 0.01]"},
+        {"a": ("movable", "plate", (0.0, 0.0, 0.03), Z0), "b": ("movable", "plate", (0.0, 0.0, 0.032), Z0)},
+    )
+    gp, _ = _ground(cfg, tmp_path)
+    on = {f.args for f in gp.init if f.predicate == "on"}
+    assert ("b", "a") in on and ("a", "b") not in on, on

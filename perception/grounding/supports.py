@@ -36,12 +36,17 @@ class Placement:
 
 def _on_margin(a: Body, b: Body, tol: float, band: float) -> tuple[float, float, float]:
     """(margin, gap, com depth) of (on a b) [m]: gap = a's lowest point above b's top. Where the
-    gap alone rejects it beyond `band`, the centre of mass is not looked at (depth -inf)."""
+    gap alone rejects it beyond `band`, the centre of mass is not looked at (depth -inf). An
+    object resting on another has its centre of mass above the other's: where a's is not above
+    b's (two estimates sunk into each other), the margin is that height difference, never > 0, so
+    no two objects are ever each on the other."""
     gap = a.z_min - b.z_max
     if tol - abs(gap) <= -band and abs(gap) > 2 * tol:
         return tol - abs(gap), gap, -np.inf
     com_depth = float(point_depth(b.footprint, a.com))
-    return min(tol - abs(gap), com_depth), gap, com_depth
+    margin = min(tol - abs(gap), com_depth)
+    rise = float(a.com[2] - b.com[2])
+    return (margin if rise > 0 else min(margin, rise)), gap, com_depth
 
 
 def _in_share(a: Body, c: Body, slack: float) -> float:
@@ -166,14 +171,17 @@ def _check_stability(a: Body, choice: Placement, others: list[Body], params: Gro
 def _fallback(a: Body, others: list[Body], on: Mapping[str, tuple], params: GroundingParams, warnings):
     """No support holds: ground `a` on the highest thing below its centre of mass, and say why.
 
-    Only a body whose footprint overlaps a's (within `contact_tolerance`) can be below it or touch
-    it; where none does, `a` is off every support, an estimate no physical scene has: PerceptionError.
+    Only a body whose footprint overlaps a's (within `contact_tolerance`) and whose own centre of
+    mass is lower can be below it or touch it; where none is, `a` is off every support, an
+    estimate no physical scene has: PerceptionError.
     """
     tol = params.contact_tolerance
     bodies = {b.name: b for b in others}
-    under = {n for n in on if float(overlap_depth(bodies[n].footprint, a.footprint)) > -tol}
+    under = {
+        n for n in on if float(overlap_depth(bodies[n].footprint, a.footprint)) > -tol and bodies[n].com[2] < a.com[2]
+    }
     com_depth = {n: float(point_depth(bodies[n].footprint, a.com)) for n in on}  # not gated by the gap here
-    below = [n for n, (_, gap, _) in on.items() if com_depth[n] > 0 and gap > -tol]
+    below = [n for n, (_, gap, _) in on.items() if n in under and com_depth[n] > 0 and gap > -tol]
     heights = {b.name: b.z_max for b in others}
     if below:
         support = max(below, key=heights.__getitem__)
@@ -181,8 +189,9 @@ def _fallback(a: Body, others: list[Body], on: Mapping[str, tuple], params: Grou
         support = max(under, key=lambda n: on[n][0])
     elif on:
         raise PerceptionError(
-            f"impossible pose estimate: {a.name} is off every support (its footprint overlaps none of "
-            f"{', '.join(sorted(on))} within {tol * 1000:.0f} mm; it would float or fall)"
+            f"impossible pose estimate: {a.name} is off every support (none of {', '.join(sorted(on))} "
+            f"has its footprint within {tol * 1000:.0f} mm of {a.name}'s and its centre of mass lower; "
+            "it would float or fall)"
         )
     else:
         return None
