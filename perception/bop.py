@@ -12,7 +12,9 @@ Layout read::
         scene_gt_info.json           optional: {im_id: [{visib_fract, px_count_visib, bbox_obj}]}
         depth/IIIIII.png             16-bit, depth [mm] = value * depth_scale
 
-The depth scale is read per image (1 for a Kinect v1 in mm, 0.1 for YCB-Video in 0.1 mm); a
+A dataset's camera files (``camera.json``, ``camera_<sensor>.json`` beside models/) give the image
+sizes of its sensors; a depth image of a size none gives is read with an `ImageSizeWarning` (one
+per scene) since the intrinsics may then not be its own. The depth scale is read per image (1 for a Kinect v1 in mm, 0.1 for YCB-Video in 0.1 mm); a
 zero is a missing reading (Kinect v1 holes stay holes). Rotations as `frame_fields.ROTATION_TOLERANCE`
 says: rounded ones are projected onto SO(3) with one `RotationProjectedWarning` per scene file.
 Objects are named ``obj_NNNNNN`` and, for further instances of an object in one image,
@@ -26,6 +28,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,6 +38,7 @@ import numpy as np
 from goalscene.domain.errors import InputFileError, SceneFormatError
 from goalscene.domain.types import CameraIntrinsics, Pose
 from goalscene.perception.frame_fields import (
+    ImageSizeWarning,
     check_intrinsics,
     checked_rotation,
     get_field,
@@ -72,6 +76,8 @@ class BopScene:
     cameras: dict = field(repr=False)
     poses: dict[int, list[tuple[int, Pose]]] = field(repr=False)  # im_id -> [(obj_id, T_camera_object)]
     info: dict[int, list[dict]] = field(repr=False)
+    sizes: frozenset[tuple[int, int]] = frozenset()  # (width, height) the dataset's camera files give; none: unknown
+    _noted: set[tuple[int, int]] = field(default_factory=set, repr=False)
 
     @classmethod
     def open(cls, scene_dir: str | os.PathLike, models_dir: str | os.PathLike | None = None) -> BopScene:
@@ -92,7 +98,7 @@ class BopScene:
             info = {image_key(k, info_path): v for k, v in raw.items()}
         for k in cams:
             image_key(k, scene_dir / "scene_camera.json")
-        return cls(scene_dir, models, cams, poses, info)
+        return cls(scene_dir, models, cams, poses, info, camera_sizes(scene_dir.parent.parent))
 
     @property
     def image_ids(self) -> list[int]:
@@ -120,6 +126,15 @@ class BopScene:
             raise InputFileError(f"depth image {depth_path} is missing")
         depth = read_png16(depth_path).astype(np.float32) * np.float32(scale_mm / 1000.0)
         h, w = depth.shape
+        if self.sizes and (w, h) not in self.sizes and (w, h) not in self._noted:
+            self._noted.add((w, h))
+            given = ", ".join(f"{a}x{b}" for a, b in sorted(self.sizes))
+            warnings.warn(
+                f"{depth_path}: a {w}x{h} depth image, but the dataset's camera files give {given}: "
+                f"its intrinsics (scene_camera.json) may not be its own",
+                ImageSizeWarning,
+                stacklevel=2,
+            )
         intrinsics = check_intrinsics(
             CameraIntrinsics(float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]), w, h), f"{cw}[{key}]"
         )
@@ -170,6 +185,22 @@ class BopScene:
             dict(frame.object_info),
             frame.input_files,
         )
+
+
+def camera_sizes(dataset_dir: Path) -> frozenset[tuple[int, int]]:
+    """The (width, height) of every camera file of a BOP dataset (``camera*.json`` in `dataset_dir`).
+    A file that is unreadable or gives no size adds none: it is a cross-check, not an input."""
+    sizes = set()
+    for path in sorted(dataset_dir.glob("camera*.json")):
+        try:
+            data = load_json(path)
+        except (InputFileError, SceneFormatError):
+            continue
+        if isinstance(data, dict):
+            w, h = data.get("width"), data.get("height")
+            if isinstance(w, int) and isinstance(h, int) and not isinstance(w, bool) and not isinstance(h, bool):
+                sizes.add((w, h))
+    return frozenset(sizes)
 
 
 def image_key(key: str, path: Path | str) -> int:

@@ -227,15 +227,16 @@ def _native_stderr_silenced() -> Iterator[None]:
 
 @contextmanager
 def data_notes() -> Iterator[None]:
-    """Notes about the input (e.g. rounded rotations projected onto SO(3)) as one line each on
-    stderr: ``goalscene: note: ...``."""
-    from goalscene.perception.frames import RotationProjectedWarning
+    """Notes about the input (`frame_fields.DataNote`: rounded rotations projected onto SO(3), a
+    depth image of a size its dataset's camera files do not give) as one line each on stderr:
+    ``goalscene: note: ...``."""
+    from goalscene.perception.frame_fields import DataNote
 
     with warnings.catch_warnings():
         shown = warnings.showwarning
 
         def show(message, category, filename, lineno, file=None, line=None):
-            if issubclass(category, RotationProjectedWarning):
+            if issubclass(category, DataNote):
                 print(f"goalscene: note: {message}", file=sys.stderr)
             else:
                 shown(message, category, filename, lineno, file, line)

@@ -25,8 +25,16 @@ ROTATION_TOLERANCE = 1e-2  # largest |(R R^T - I)_ij| projected onto SO(3); beyo
 ROTATION_NOTE = 1e-4  # projections beyond this error are noted (below it: float rounding, silent)
 
 
-class RotationProjectedWarning(UserWarning):
+class DataNote(UserWarning):
+    """Something about the input worth one line to the user, not an error (`cmd_options.data_notes`)."""
+
+
+class RotationProjectedWarning(DataNote):
     """Stored rotations were slightly off orthonormal (rounded) and were projected onto SO(3)."""
+
+
+class ImageSizeWarning(DataNote):
+    """A depth image whose size none of its dataset's camera files gives."""
 
 
 def get_field(obj: dict, key: str, where: str):

@@ -61,6 +61,26 @@ def test_exact_rotations_give_no_note(tmp_path):
         bop.read_bop_frame(scene, 0)
 
 
+def test_a_depth_image_of_a_size_no_camera_file_gives_is_noted_once_per_scene(tmp_path, capsys):
+    scene = _scene(tmp_path, [_entry(np.eye(3))])  # 8x6 depth
+    dataset = scene.parent.parent
+    (dataset / "camera_uw.json").write_text(json.dumps({"width": 640, "height": 480}))
+    (dataset / "camera_broken.json").write_text("{")  # a cross-check only: an unreadable one adds nothing
+    opened = bop.BopScene.open(scene)
+    assert opened.sizes == {(640, 480)}
+    with pytest.warns(bop.ImageSizeWarning, match=r"000000\.png: a 8x6 depth image, but .* give 640x480") as notes:
+        opened.frame(0)
+        opened.frame(0)
+    assert len(notes) == 1
+    out = ["--out", str(tmp_path / "e.json")]
+    rc = main(["perceive", f"{scene}:0", "--objects", "obj_000001", "--estimator", "ground-truth", "--quiet", *out])
+    assert "goalscene: note: " in capsys.readouterr().err and rc == 3  # the note, then: no model file
+    (dataset / "camera_cmu.json").write_text(json.dumps({"width": 8, "height": 6}))  # a second sensor's size
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        bop.read_bop_frame(scene, 0)
+
+
 def test_a_rotation_beyond_the_tolerance_is_a_one_line_error(tmp_path, capsys):
     R = Pose.from_xyz_rpy([0, 0, 0], [0.4, -0.3, 1.2]).rotation
     scene = _scene(tmp_path, [_entry(_rounded(R, 5e-2))])
