@@ -12,11 +12,12 @@ Layout read::
         scene_gt_info.json           optional: {im_id: [{visib_fract, px_count_visib, bbox_obj}]}
         depth/IIIIII.png             16-bit, depth [mm] = value * depth_scale
 
-A dataset's camera files (``camera.json``, ``camera_<sensor>.json`` beside models/) give the image
-sizes of its sensors; a depth image of a size none gives is read with an `ImageSizeWarning` (one
-per scene) since the intrinsics may then not be its own. The depth scale is read per image (1 for a Kinect v1 in mm, 0.1 for YCB-Video in 0.1 mm); a
-zero is a missing reading (Kinect v1 holes stay holes). Rotations as `frame_fields.ROTATION_TOLERANCE`
-says: rounded ones are projected onto SO(3) with one `RotationProjectedWarning` per scene file.
+The depth scale is read per image (1 for a Kinect v1 in mm, 0.1 for YCB-Video in 0.1 mm); a zero
+is a missing reading (Kinect v1 holes stay holes). A dataset's camera files (``camera.json``,
+``camera_<sensor>.json`` beside models/) give the image sizes of its sensors; a depth image of a
+size none gives is read with an `ImageSizeWarning` (one per scene), since the intrinsics may then
+not be its own. Rotations as `frame_fields.ROTATION_TOLERANCE` says: rounded ones are projected
+onto SO(3) with one `RotationProjectedWarning` per scene file.
 Objects are named ``obj_NNNNNN`` and, for further instances of an object in one image,
 ``obj_NNNNNN_1``, ``obj_NNNNNN_2`` (in the order of scene_gt.json).
 
@@ -36,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from goalscene.domain.errors import InputFileError, SceneFormatError
+from goalscene.domain.sidecar_fields import MAX_SIZE
 from goalscene.domain.types import CameraIntrinsics, Pose
 from goalscene.perception.frame_fields import (
     ImageSizeWarning,
@@ -240,6 +242,8 @@ def _read_scene_gt(path: Path) -> dict[int, list[tuple[int, Pose]]]:
                 raise SceneFormatError(f"{ew}: 'cam_R_m2c' and 'cam_t_m2c' must be lists of numbers") from None
             if R.size != 9 or t.size != 3 or not np.all(np.isfinite(t)):
                 raise SceneFormatError(f"{ew}: 'cam_R_m2c' needs 9 numbers and 'cam_t_m2c' 3 finite ones")
+            if np.abs(t).max() > 1000.0 * MAX_SIZE:
+                raise SceneFormatError(f"{ew}: 'cam_t_m2c' goes beyond the {MAX_SIZE:g} m a scene may span")
             R, err = checked_rotation(R.reshape(3, 3), ew, "cam_R_m2c")
             if err > 1e-9:
                 errors.append(err)

@@ -17,8 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from goalscene.domain.errors import SceneFormatError
+from goalscene.domain.errors import SceneFormatError, quoted
 from goalscene.domain.fileio import parse_json, read_text
+from goalscene.domain.sidecar_fields import MAX_SIZE
 from goalscene.domain.types import Pose
 
 ROTATION_TOLERANCE = 1e-2  # largest |(R R^T - I)_ij| projected onto SO(3); beyond it, an error
@@ -96,12 +97,11 @@ def get_pose(value, where: str, key: str, projected: list[float] | None = None) 
     error appended to `projected`, or noted at once when that is None)."""
     try:
         m = np.array(value, dtype=np.float64)
-        if m.shape != (4, 4) or not np.all(np.isfinite(m)):
-            raise ValueError(f"shape {m.shape}")
-        if not np.allclose(m[3], [0, 0, 0, 1]):
-            raise ValueError("its last row is not 0 0 0 1")
-    except (TypeError, ValueError) as exc:
-        raise SceneFormatError(f"{where}: field '{key}' must be a 4x4 rigid transform ({exc})") from None
+    except (TypeError, ValueError):
+        m = np.zeros(0)
+    why = _not_rigid(m, value)
+    if why:
+        raise SceneFormatError(f"{where}: field '{key}' must be a 4x4 rigid transform ({why})")
     R, err = checked_rotation(m[:3, :3], where, key)
     if err > 1e-9:
         m[:3, :3] = R
@@ -110,6 +110,19 @@ def get_pose(value, where: str, key: str, projected: list[float] | None = None) 
         else:
             projected.append(err)
     return Pose(m)
+
+
+def _not_rigid(m: np.ndarray, value) -> str:
+    """Why the array `m` (read from `value`) cannot be a pose: "" where it can."""
+    if m.shape != (4, 4):
+        return f"got {quoted(value)}"
+    if not np.all(np.isfinite(m)):
+        return "it holds NaN or infinity"
+    if not np.allclose(m[3], [0, 0, 0, 1]):
+        return "its last row is not 0 0 0 1"
+    if np.abs(m[:3, 3]).max() > MAX_SIZE:
+        return f"its translation goes beyond the {MAX_SIZE:g} m a scene may span"
+    return ""
 
 
 def load_json(path: Path):
