@@ -14,7 +14,7 @@ cross-checks of the two files); this one holds `GoalScene` and `load_goal_scene`
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
 
@@ -89,6 +89,18 @@ class GoalScene:
     def model_of(self, obj: str) -> str:
         """The perception model name of `obj` (its own name unless the sidecar maps it)."""
         return self.models.get(obj, obj)
+
+    def moved(self, T_new_old: Pose, frame: str = "world") -> GoalScene:
+        """This scene with every pose (objects, slots, perceived poses) carried into another frame by
+        `T_new_old`, which then is `frame` (e.g. a support-plane scene set on a table before the robot)."""
+        initial = Scene(tuple(replace(o, T_world_object=T_new_old @ o.T_world_object) for o in self.initial.objects))
+        return replace(
+            self,
+            initial=initial,
+            poses=MappingProxyType({q: T_new_old @ T for q, T in self.poses.items()}),
+            perceived=MappingProxyType({n: T_new_old @ T for n, T in self.perceived.items()}),
+            frame=frame,
+        )
 
     def T_world_at(self, obj: str, pose_symbol: str) -> Pose:
         """T_world_object of `obj` resting in slot `pose_symbol` (its lowest point on the slot)."""

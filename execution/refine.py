@@ -209,10 +209,8 @@ class Refiner:
                     check=check,
                 )
             except GraspError as exc:
-                reasons = "; ".join(r for r in rejected if "failed before" not in r)[:400]
-                raise MotionError(
-                    f"{action}: none of {len(ranking)} grasps of {name} refines ({exc}; {reasons})"
-                ) from exc
+                why = "; ".join([str(exc), *(r for r in rejected if "failed before" not in r)])[:400]
+                raise MotionError(f"{action}: none of {len(ranking)} grasps of {name} refines ({why})") from exc
             rejected += [f"rank {r.rank}: {r.reason}" for r in chosen.rejected]
             done |= {r.rank for r in chosen.rejected} | {chosen.rank}
             try:

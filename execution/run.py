@@ -21,6 +21,21 @@ from goalscene.perception.plugin import PoseEstimator
 
 BACKENDS = ("sim",)
 RETRY_FACTOR = 2  # a re-estimate in doubt runs this many times the particles
+# Where a support-plane goal scene (frame = "support") is set before the robot for a run: its
+# movables' centre over this point of the robot's world [m], the plane z = 0 at this height [m].
+IN_FRONT = (0.7, 0.0)
+TABLE_HEIGHT = 0.75
+
+
+def before_the_robot(goal_scene: GoalScene) -> GoalScene:
+    """`goal_scene` in the robot's world: a support-plane scene set on a table before the robot
+    (its movables' centre at `IN_FRONT`, its plane at `TABLE_HEIGHT`); a world-frame one as it is."""
+    if goal_scene.frame == "world":
+        return goal_scene
+    movables = [o.T_world_object.translation[:2] for o in goal_scene.initial.objects if o.role is ObjectRole.MOVABLE]
+    centre = np.mean(movables, axis=0) if movables else np.zeros(2)
+    x, y = np.asarray(IN_FRONT) - centre
+    return goal_scene.moved(Pose.from_xyz_rpy([x, y, TABLE_HEIGHT]))
 
 
 def gps_grasps(T_world_base: Pose | None = None) -> GraspSource:
@@ -103,7 +118,7 @@ def run_scene(
         raise UsageError(f"the seed must be a non-negative integer, got {seed}")
     if backend not in BACKENDS:
         raise UnknownChoiceError(choices_message("backend", backend, BACKENDS))
-    goal_scene = load_goal_scene(resolve_problem(problem))
+    goal_scene = before_the_robot(load_goal_scene(resolve_problem(problem)))
     rng = np.random.default_rng(seed)
     world = perturbed_world(goal_scene, rng) if perturb else goal_scene.initial
     sim = SimFetch(world, np.random.default_rng([seed, 1]))

@@ -5,6 +5,7 @@ an impossible estimate (made again; a perception error if it stays impossible)."
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from helpers import run_spec as run
 from helpers import write_spec
 
@@ -168,3 +169,54 @@ def test_an_unknown_estimator_is_its_error_and_leaves_no_run_folder(tmp_path, ca
     assert code == UnknownChoiceError.exit_code == 11
     assert "no-such-estimator" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
+
+
+_SUPPORT_PDDL = """(define (problem lifted) (:domain tabletop)
+  (:objects fetch - robot  table - surface  post crate - movable  s1 s2 - pose-symbol
+            top post-shape crate-shape - geometry-symbol)
+  (:init (handempty fetch) (geom table top) (geom post post-shape) (geom crate crate-shape)
+         (flat-top post-shape) (pose-on s1 table) (pose-on s2 table)
+         (on post table) (pose post s1) (clear post) (on crate table) (pose crate s2) (clear crate))
+  (:goal (on crate post)))
+"""
+_SUPPORT_TOML = """frame = "support"
+[geometry.top]
+box = [0.8, 0.8, 0.04]
+[geometry.post-shape]
+cylinder = [0.035, 0.06]
+[geometry.crate-shape]
+box = [0.05, 0.05, 0.04]
+[object.table]
+geometry = "top"
+xyz = [0.1, 0.0, -0.02]
+[object.post]
+geometry = "post-shape"
+xyz = [0.0, 0.09, 0.03]
+[object.crate]
+geometry = "crate-shape"
+xyz = [0.02, -0.09, 0.02]
+[pose.s1]
+xyz = [0.0, 0.09, 0.0]
+[pose.s2]
+xyz = [0.02, -0.09, 0.0]
+"""
+
+
+def test_a_support_plane_scene_is_set_on_a_table_before_the_robot(tmp_path):
+    from goalscene.domain.scenefile import load_goal_scene
+    from goalscene.execution.run import IN_FRONT, TABLE_HEIGHT, before_the_robot
+
+    (tmp_path / "lifted.pddl").write_text(_SUPPORT_PDDL)
+    (tmp_path / "lifted.scene.toml").write_text(_SUPPORT_TOML)
+    g = load_goal_scene(tmp_path / "lifted.pddl")
+    placed = before_the_robot(g)
+    assert placed.frame == "world" and before_the_robot(placed) is placed
+    xy = np.mean([placed.initial.get(n).T_world_object.translation[:2] for n in ("post", "crate")], axis=0)
+    assert np.allclose(xy, IN_FRONT, atol=1e-9)
+    assert placed.initial.get("table").T_world_object.translation[2] == pytest.approx(TABLE_HEIGHT - 0.02)
+    for q, obj in (("s1", "post"), ("s2", "crate")):  # slots move with their objects
+        assert placed.T_world_at(obj, q).isclose(placed.initial.get(obj).T_world_object, atol=1e-9)
+    # before: the scene was built with its table top at the robot's feet, under the base
+    result = run_scene(tmp_path / "lifted.pddl", estimator="ground-truth")
+    assert result.status is RunStatus.SUCCEEDED, result.reason
+    assert [s.action.split()[0] for s in result.steps] == ["(pick", "(stack"]
