@@ -31,6 +31,7 @@ from goalscene.domain.pddl_reader import (  # the PDDL reader's names, importabl
     read_text,
 )
 from goalscene.domain.scene_checks import bottom_offset, check_declared, check_initial_world, facts_by
+from goalscene.domain.shapes import is_container
 from goalscene.domain.sidecar_fields import check_keys, geometry_entry, grasp_rows, pose_entry, slot_entries, sub_table
 from goalscene.domain.types import Geometry, ObjectRole, Pose, Scene, SceneObject
 
@@ -219,7 +220,13 @@ def _objects(
             raise SceneFormatError(
                 f"{at}.geometry: '{symbol}' but the problem's :init says (geom {name} {geom_of.get(name)})"
             )
-        scene_objects.append(SceneObject(name, roles[text.objects[name]], geometries[symbol], pose_entry(entry, at)))
+        role = roles[text.objects[name]]
+        if is_container(geometries[symbol]) and role is not ObjectRole.CONTAINER:
+            raise SceneFormatError(
+                f"{at}.geometry: '{symbol}' is an open container ({geometries[symbol].kind.value}), so {name} "
+                f"must be declared '{name} - container', not {role.value}"
+            )
+        scene_objects.append(SceneObject(name, role, geometries[symbol], pose_entry(entry, at)))
         if symbol in hand_picked:
             grasps[name] = hand_picked[symbol]
     return Scene(tuple(scene_objects)), models, grasps

@@ -81,7 +81,7 @@ def _mesh_parts(geometry) -> list[tuple[np.ndarray, np.ndarray]]:
     if is_container(geometry):
         from goalscene.domain.errors import SceneFormatError
 
-        raise SceneFormatError(f"the simulator builds open boxes only, not a {geometry.kind.value} container")
+        raise SceneFormatError(f"an open container ({geometry.kind.value}) is simulated only as a container's parts")
     mesh = geometry_mesh(geometry)
     mesh.merge_vertices()  # a mesh file's triangles come unshared: join them into its parts
     parts = [p for p in mesh.split(only_watertight=False) if len(p.faces) >= 4] or [mesh]
