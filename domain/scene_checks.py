@@ -3,7 +3,9 @@
 An object said to rest at a pose symbol (`(pose X q)`) rests there (its lowest point on the slot,
 within `POSE_TOLERANCE`); an object on another movable lies above it, its centre over the lower
 one's footprint; a slot on a surface or in a container lies within that object's box in the world
-(within `SLOT_TOLERANCE`); every movable is in exactly one place (on, in or has). `check_declared`: every
+(within `SLOT_TOLERANCE`), and a level slot on a level box-shaped surface on its top face; no
+movable stands over a slot said to be free, and no two movables overlap; every movable is in
+exactly one place (on, in or has). `check_declared`: every
 declared object and symbol has its sidecar entry and every entry a declaration.
 """
 
@@ -75,13 +77,19 @@ def check_declared(
                 raise UnknownObjectError(f"{where}: {section}.{name}: " + choices_message(section, name, valid))
 
 
-def check_initial_world(text: ProblemText, initial: Scene, poses: Mapping[str, Pose], where: str) -> None:
+def check_initial_world(
+    text: ProblemText, initial: Scene, poses: Mapping[str, Pose], where: str, by_hand: bool = True
+) -> None:
     """The sidecar's initial poses agree with :init: slot poses match, stacks go upwards, slots lie
-    on their surfaces and in their containers."""
+    on their surfaces and in their containers; in a scene written `by_hand` (not grounded from
+    perception, whose estimates may sink into each other: grounding reports those), level slots lie
+    on their tables' top faces, free slots are uncovered and no two movables overlap."""
     for predicate, relation in (("pose-on", "on"), ("pose-in", "in")):
         for q, holder in facts_by(text.init, predicate):
             if q in poses and holder in initial.names:
                 check_slot_within(q, poses[q], initial.get(holder), relation, where)
+                if relation == "on" and by_hand:
+                    check_slot_on_top(q, poses[q], initial.get(holder), where)
     for obj, q in facts_by(text.init, "pose"):
         if obj in initial.names and q in poses:
             T = initial.get(obj).T_world_object
@@ -112,6 +120,20 @@ def check_initial_world(text: ProblemText, initial: Scene, poses: Mapping[str, P
             raise SceneFormatError(
                 f"{text.name}: :init must put movable '{name}' in exactly one place (on, in or has), found {len(held)}"
             )
+    if by_hand:
+        _check_hand_written(text, initial, poses, where)
+
+
+def _check_hand_written(text: ProblemText, initial: Scene, poses: Mapping[str, Pose], where: str) -> None:
+    """No movable stands over a slot :init says is free, and no two movables overlap."""
+    held = {args[1] for args in facts_by(text.init, "has")}  # in the gripper: over nothing, whatever its pose
+    movables = [o for o in initial.objects if o.role is ObjectRole.MOVABLE and o.name not in held]
+    for (q,) in facts_by(text.init, "free"):
+        if q in poses:
+            check_slot_uncovered(q, poses[q], movables, where)
+    for i, a in enumerate(movables):
+        for b in movables[i + 1 :]:
+            check_apart(a, b, where)
 
 
 def check_over(obj: SceneObject, support: SceneObject, where: str) -> None:
@@ -156,3 +178,65 @@ def check_slot_within(name: str, slot: Pose, holder: SceneObject, relation: str,
             f"({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m is outside {holder.name}'s extent "
             f"(x {lo[0]:.3f}..{hi[0]:.3f}, y {lo[1]:.3f}..{hi[1]:.3f}, z {lo[2]:.3f}..{hi[2]:.3f}) m along {axis}"
         )
+
+
+UPRIGHT = 0.985  # cos 10 deg: a slot or surface whose z axis is this close to the world's is level
+
+
+def check_slot_on_top(name: str, slot: Pose, surface: SceneObject, where: str) -> None:
+    """SceneFormatError unless a level slot on a level box-shaped surface lies on its top face
+    (within SLOT_TOLERANCE / 5 [m]): one 20 cm in the air or 5 cm inside the table is a typing
+    slip. Tilted slots and other surfaces have only `check_slot_within`."""
+    level = slot.rotation[2, 2] > UPRIGHT and surface.T_world_object.rotation[2, 2] > UPRIGHT
+    if not level or surface.geometry.kind.value != "box":
+        return
+    top = float(world_corners(surface)[:, 2].max())
+    height = float(slot.translation[2]) - top
+    if abs(height) > SLOT_TOLERANCE / 5:
+        where_to = "above" if height > 0 else "below"
+        raise SceneFormatError(
+            f"{where}: pose.{name}: :init puts the slot on {surface.name}, but it lies {abs(height):.3f} m "
+            f"{where_to} {surface.name}'s top face (z = {top:.3f} m)"
+        )
+
+
+def _in_footprint(points: np.ndarray, obj: SceneObject, shrink: float = 1.0) -> np.ndarray:
+    """Whether each world point (N, 3) lies over `obj`'s model-frame bounding box (its xy extent,
+    scaled by `shrink` about its centre), in obj's own frame."""
+    from goalscene.domain.shapes import geometry_bounds
+
+    lo, hi = geometry_bounds(obj.geometry)
+    centre, half = (lo + hi) / 2, shrink * (hi - lo) / 2
+    local = obj.T_world_object.inverse().apply(points) - centre
+    return np.all(np.abs(local[:, :2]) <= half[:2], axis=1)
+
+
+def check_slot_uncovered(name: str, slot: Pose, movables: list[SceneObject], where: str) -> None:
+    """SceneFormatError if :init says slot `name` is free but a movable stands over its origin (over
+    90 % of its bounding box's footprint, about its centre, at the slot's height: grounding's own
+    blocking rule decides the margins, this catches a slot typed under an object)."""
+    origin = slot.translation[None, :]
+    for o in movables:
+        corners = world_corners(o)
+        at_height = corners[:, 2].min() - SLOT_TOLERANCE / 5 <= slot.translation[2] <= corners[:, 2].max()
+        if at_height and _in_footprint(origin, o, shrink=0.9).any():
+            raise SceneFormatError(
+                f"{where}: pose.{name}: :init says (free {name}), but object.{o.name} stands over it"
+            )
+
+
+def check_apart(a: SceneObject, b: SceneObject, where: str) -> None:
+    """SceneFormatError if two movables overlap at the start: the centre of one's bounding box lies
+    inside the other's, shrunk to 80 % (a coarse test: it never rejects objects that only touch)."""
+    from goalscene.domain.shapes import geometry_bounds
+
+    for p, q in ((a, b), (b, a)):
+        lo, hi = geometry_bounds(p.geometry)
+        centre = p.T_world_object.apply(((lo + hi) / 2)[None, :])
+        qlo, qhi = geometry_bounds(q.geometry)
+        local = q.T_world_object.inverse().apply(centre)[0] - (qlo + qhi) / 2
+        if np.all(np.abs(local) <= 0.8 * (qhi - qlo) / 2):
+            raise SceneFormatError(
+                f"{where}: object.{p.name} and object.{q.name} overlap in the initial world "
+                f"({p.name}'s centre lies inside {q.name})"
+            )

@@ -152,7 +152,7 @@ def load_goal_scene(problem: str | Path) -> GoalScene:
     objects = sub_table(data, "object", where)
     check_declared(text.objects, objects, poses, geometries, where)
     initial, models, grasps = _objects(objects, text, geometries, hand_picked, where)
-    check_initial_world(text, initial, poses, where)
+    check_initial_world(text, initial, poses, where, by_hand="perceived" not in data)
     perceived = _perceived(sub_table(data, "perceived", where), objects, where)
 
     return GoalScene(

@@ -7,6 +7,7 @@ hand-picked grasp rows; every bad field is a SceneFormatError naming it (`where`
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -59,6 +60,10 @@ def pose_entry(entry: Mapping, where: str) -> Pose:
         raise SceneFormatError(f"{where}: field 'xyz' is missing")
     xyz = bounded(finite_floats(entry["xyz"], 3, f"{where}.xyz"), f"{where}.xyz")
     rpy = finite_floats(entry.get("rpy", [0.0, 0.0, 0.0]), 3, f"{where}.rpy")
+    if max(abs(a) for a in rpy) > 2 * math.pi + 1e-6:
+        raise SceneFormatError(
+            f"{where}.rpy: {list(rpy)} is in radians (at most 2 pi = 6.283); these look like degrees"
+        )
     return Pose.from_xyz_rpy(xyz, rpy)
 
 

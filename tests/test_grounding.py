@@ -264,11 +264,12 @@ def test_object_off_every_support_is_an_impossible_estimate_not_an_on_fact(dx, t
 def test_two_estimates_sunk_into_each_other_are_never_each_on_the_other(tmp_path):
     # two 1 cm plates 2 mm apart in height: each one's bottom is within the contact tolerance of the
     # other's top, but only the higher one can rest on the lower
-    cfg = Config(
+    cfg = Config(  # the goal scene has them apart on the table; the estimate sinks them into each other
         "sunk",
         {"plate": "box = [0.1, 0.1, 0.01]"},
-        {"a": ("movable", "plate", (0.0, 0.0, 0.03), Z0), "b": ("movable", "plate", (0.0, 0.0, 0.032), Z0)},
+        {"a": ("movable", "plate", (0.0, 0.0, 0.005), Z0), "b": ("movable", "plate", (0.0, 0.2, 0.005), Z0)},
     )
-    gp, _ = _ground(cfg, tmp_path)
+    sunk = {"a": Pose.from_xyz_rpy([0.0, 0.0, 0.03]), "b": Pose.from_xyz_rpy([0.0, 0.0, 0.032])}
+    gp, _ = _ground(cfg, tmp_path, poses=sunk)
     on = {f.args for f in gp.init if f.predicate == "on"}
     assert ("b", "a") in on and ("a", "b") not in on, on

@@ -96,6 +96,30 @@ def _copy(tmp_path, scene="seed"):
             "pose.q-left: .* on table.* along y",
         ),
         ("xyz = [0.95, 0.35, 0.75]", "xyz = [0.95, 0.35, 1.2]", SceneFormatError, "pose.q-left: .* on table.* along z"),
+        (
+            "xyz = [0.95, 0.35, 0.75]",
+            "xyz = [0.95, 0.35, 0.95]",
+            SceneFormatError,
+            r"q-left: .* 0\.200 m above table's top",
+        ),
+        (
+            "xyz = [0.95, 0.35, 0.75]",
+            "xyz = [0.95, 0.35, 0.70]",
+            SceneFormatError,
+            r"q-left: .* 0\.050 m below table's top",
+        ),
+        (
+            "xyz = [0.95, 0.35, 0.75]",
+            "xyz = [0.71, 0.21, 0.75]",
+            SceneFormatError,
+            r"\(free q-left\), but object\.spray1 stands",
+        ),
+        (
+            "rpy = [0.0, 0.0, 1.5708]",
+            "rpy = [0.0, 0.0, 90]",
+            SceneFormatError,
+            r"pose\.q-left\.rpy: .* look like degrees",
+        ),
     ],
 )
 def test_bad_sidecar_names_the_field(tmp_path, old, new, error, field):
@@ -291,4 +315,15 @@ def test_goal_connectives_with_a_sidecar_are_rejected_with_their_line(tmp_path, 
     problem.write_text(text.replace("(pose pot q-spray1)", formula, 1))
     line = next(i for i, s in enumerate(problem.read_text().splitlines(), 1) if formula in s)
     with pytest.raises(PDDLSyntaxError, match=rf"line {line}: :goal: expected an atom, got \({formula.split()[0][1:]}"):
+        load_goal_scene(problem)
+
+
+def test_two_movables_overlapping_at_the_start_are_a_format_error(tmp_path):
+    problem, sidecar = _copy(tmp_path)
+    text = sidecar.read_text()
+    for old in ("xyz = [0.70, -0.20, 0.875]", "xyz = [0.70, -0.20, 0.75]"):  # spray2 and its slot, 1 cm from spray1
+        assert old in text
+        text = text.replace(old, old.replace("-0.20", "0.19"))
+    sidecar.write_text(text)
+    with pytest.raises(SceneFormatError, match=r"object\.spray\d and object\.spray\d overlap in the initial world"):
         load_goal_scene(problem)
