@@ -63,6 +63,38 @@ def yaw_variants(geometry: Geometry) -> tuple[float, ...]:
     return (0.0,)
 
 
+def resting_face(geometry: Geometry, R_world_object: np.ndarray) -> str:
+    """Which face of a box, cylinder or sphere points up at orientation `R_world_object`, up to the
+    shape's symmetry ("x", "y", "z" for a box's axis, "end" or "side" for a cylinder, "" for a cube
+    or a sphere, which any orientation gives): what `place_pose` keeps from pick to place."""
+    up = np.asarray(R_world_object)[2]  # the world's z in the model frame
+    if geometry.kind is ShapeKind.CYLINDER:
+        return "end" if abs(up[2]) > math.sqrt(0.5) else "side"
+    if geometry.kind is ShapeKind.BOX and len(set(np.round(geometry.size, 6))) > 1:
+        return "xyz"[int(np.argmax(np.abs(up)))]
+    return ""
+
+
+def check_orientations(goal_scene: GoalScene) -> None:
+    """MotionError for a goal `(pose o q)` whose slot stands box or cylinder `o` on another face than
+    it rests on: `place_pose` turns such an object about the vertical only, so no plan could reach it."""
+    from goalscene.domain.errors import MotionError
+
+    for g in goal_scene.goal:
+        if g.predicate != "pose" or g.args[0] not in goal_scene.initial.names:
+            continue
+        obj, q = goal_scene.initial.get(g.args[0]), g.args[1]
+        if obj.geometry.kind not in (ShapeKind.BOX, ShapeKind.CYLINDER):
+            continue
+        now = resting_face(obj.geometry, obj.T_world_object.rotation)
+        wanted = resting_face(obj.geometry, goal_scene.T_world_at(obj.name, q).rotation)
+        if now != wanted:
+            raise MotionError(
+                f"{goal_scene.name}: goal (pose {obj.name} {q}) needs {obj.name} turned onto another face "
+                f"(its {wanted} up, not its {now}); the robot turns a {obj.geometry.kind.value} only about the vertical"
+            )
+
+
 def place_pose(goal_scene: GoalScene, action: Action, belief: Scene, held: Held) -> Pose:
     """Where `action` puts `held` at rest (world frame): in the slot for place / put-in, centred on
     the perceived target's top face for stack. A box, cylinder or sphere keeps the face it rested

@@ -220,3 +220,45 @@ def test_a_support_plane_scene_is_set_on_a_table_before_the_robot(tmp_path):
     result = run_scene(tmp_path / "lifted.pddl", estimator="ground-truth")
     assert result.status is RunStatus.SUCCEEDED, result.reason
     assert [s.action.split()[0] for s in result.steps] == ["(pick", "(stack"]
+
+
+_BAR_PDDL = """(define (problem stand-up) (:domain tabletop)
+  (:objects fetch - robot  table - surface  bar - movable  s1 s2 - pose-symbol  top bar-shape - geometry-symbol)
+  (:init (handempty fetch) (geom table top) (geom bar bar-shape) (pose-on s1 table) (pose-on s2 table)
+         (on bar table) (pose bar s1) (clear bar) (free s2))
+  (:goal (pose bar s2)))
+"""
+_BAR_TOML = """[geometry.top]
+box = [0.8, 1.2, 0.05]
+[geometry.bar-shape]
+box = [0.03, 0.04, 0.12]
+[object.table]
+geometry = "top"
+xyz = [0.85, 0.0, 0.725]
+[object.bar]
+geometry = "bar-shape"
+xyz = [0.65, -0.15, 0.81]
+[pose.s1]
+xyz = [0.65, -0.15, 0.75]
+[pose.s2]
+xyz = [0.65, 0.15, 0.75]
+rpy = [0.0, %s, 0.0]
+"""
+
+
+@pytest.mark.parametrize("pitch,face", [(1.5708, "x up, not its z"), (3.14159, None), (0.0, None)])
+def test_a_goal_slot_that_needs_the_object_on_another_face_fails_before_any_action(pitch, face, tmp_path):
+    from goalscene.domain.scenefile import load_goal_scene
+    from goalscene.execution.placement import check_orientations
+
+    (tmp_path / "stand-up.pddl").write_text(_BAR_PDDL)
+    (tmp_path / "stand-up.scene.toml").write_text(_BAR_TOML % pitch)
+    g = load_goal_scene(tmp_path / "stand-up.pddl")
+    if face is None:  # upright, or upside down (the same face under the box's symmetry)
+        check_orientations(g)
+        return
+    with pytest.raises(MotionError, match=rf"goal \(pose bar s2\) needs bar turned onto another face \(its {face}\)"):
+        check_orientations(g)
+    # before: six identical futile placements and 'replanning limit (5) reached', exit 14
+    result = run_scene(tmp_path / "stand-up.pddl", estimator="ground-truth")
+    assert result.exit_code == MotionError.exit_code and not result.steps, result.reason
