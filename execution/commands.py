@@ -58,7 +58,7 @@ def cmd_run(args) -> int:
     from goalscene.domain.scenefile import load_goal_scene
     from goalscene.execution.loop import LoopSettings
     from goalscene.execution.run import run_scene
-    from goalscene.perception.commands import check_device, estimator_from_args
+    from goalscene.perception.commands import check_device, data_notes, estimator_from_args
     from goalscene.perception.frames import make_folder
     from goalscene.problems import resolve_problem
 
@@ -70,15 +70,16 @@ def cmd_run(args) -> int:
     load_goal_scene(resolve_problem(args.problem))  # so is a bad goal scene: no run folder is made for it
     out = Path(args.out) if args.out else Path("runs") / f"{Path(args.problem).stem}-seed{args.seed}"
     make_folder(out, "cannot create the run folder")
-    result = run_scene(
-        args.problem,
-        seed=args.seed,
-        estimator=estimator,
-        backend=args.backend,
-        out=out,
-        settings=LoopSettings(max_replans=args.max_replans),
-        progress=lambda line: print(line, flush=True),
-    )
+    with data_notes():  # the simulator's warnings too, one line each (not MuJoCo's MUJOCO_LOG.TXT)
+        result = run_scene(
+            args.problem,
+            seed=args.seed,
+            estimator=estimator,
+            backend=args.backend,
+            out=out,
+            settings=LoopSettings(max_replans=args.max_replans),
+            progress=lambda line: print(line, flush=True),
+        )
     print(
         f"{result.scene}: {result.status.value}: {result.reason}; {len(result.steps)} actions, "
         f"{result.replans} replans, {result.grasp_retries} grasp retries, perception {result.perception_time:.1f} s, "

@@ -158,3 +158,14 @@ def test_a_trajectory_must_start_where_the_arm_is():
         sim.execute(JointTrajectory(ARM_WITH_TORSO, np.stack([far, far]), np.array([0.0, 1.0])))
     with pytest.raises(MotionError, match="a trajectory must be over torso_lift_joint"):
         sim.execute(JointTrajectory(ARM_WITH_TORSO[:2], np.zeros((2, 2)), np.array([0.0, 1.0])))
+
+
+def test_an_unstable_step_is_a_warning_not_a_log_file_in_the_working_folder(tmp_path, monkeypatch):
+    from goalscene.execution.sim.fetch import SimulatorWarning
+
+    monkeypatch.chdir(tmp_path)
+    sim = SimFetch(_scene(_box("a", (0.7, 0.0, 0.775))), np.random.default_rng(0))
+    sim.data.qvel[:] = 1e30
+    with pytest.warns(SimulatorWarning, match=r"^the simulator \(MuJoCo\): Nan, Inf or huge value"):
+        sim._mj.mj_step(sim.model, sim.data)
+    assert not list(tmp_path.iterdir())  # MuJoCo's default handler wrote MUJOCO_LOG.TXT here

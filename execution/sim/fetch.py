@@ -13,6 +13,8 @@ a held object moves rigidly with the gripper.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from goalscene.domain.types import CameraIntrinsics, Pose, Scene, SceneObject
@@ -27,12 +29,21 @@ from goalscene.execution.backend import (
 )
 from goalscene.execution.sim.camera import PRIMESENSE_NOISE, RayCamera
 from goalscene.execution.sim.world import _quat_wxyz, _rotation, build_model
+from goalscene.perception.frame_fields import DataNote
 from goalscene.perception.synthetic import PRIMESENSE, NoiseModel
 
 FINGER_STEP = 0.0005  # [m] finger travel per closing check
 GRIPPER_SPEED = 0.1  # [m/s] opening speed
 SETTLE_SPEED = 2e-3  # [m/s or rad/s] the world counts as settled below this speed of every object
 SETTLE_TIME = 3.0  # [s] the longest settling after a release
+
+
+class SimulatorWarning(DataNote):
+    """A warning of MuJoCo's (e.g. an unstable step, after which it resets the simulation)."""
+
+
+def _simulator_warning(message: str) -> None:
+    warnings.warn(f"the simulator (MuJoCo): {message.strip()}", SimulatorWarning, stacklevel=2)
 
 
 class SimFetch(RobotBackend):
@@ -56,6 +67,7 @@ class SimFetch(RobotBackend):
     ) -> None:
         import mujoco
 
+        mujoco.set_mju_user_warning(_simulator_warning)  # not into MUJOCO_LOG.TXT in the working folder
         super().__init__(initial_state(), intrinsics, T_world_base)
         self._mj = mujoco
         self.scene = scene
