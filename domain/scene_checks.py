@@ -3,7 +3,7 @@
 An object said to rest at a pose symbol (`(pose X q)`) rests there (its lowest point on the slot,
 within `POSE_TOLERANCE`); an object on another movable lies above it, its centre over the lower
 one's footprint; a slot on a surface or in a container lies within that object's box in the world
-(within `SLOT_TOLERANCE`), and a level slot on a level box-shaped surface on its top face; no
+(within `SLOT_TOLERANCE`), and a level slot on a level box or cylinder surface on its top face; no
 movable stands over a slot said to be free, and no two movables overlap; every movable is in
 exactly one place (on, in or has). `check_declared`: every
 declared object and symbol has its sidecar entry and every entry a declaration.
@@ -184,11 +184,11 @@ UPRIGHT = 0.985  # cos 10 deg: a slot or surface whose z axis is this close to t
 
 
 def check_slot_on_top(name: str, slot: Pose, surface: SceneObject, where: str) -> None:
-    """SceneFormatError unless a level slot on a level box-shaped surface lies on its top face
+    """SceneFormatError unless a level slot on a level box or cylinder surface lies on its top face
     (within SLOT_TOLERANCE / 5 [m]): one 20 cm in the air or 5 cm inside the table is a typing
     slip. Tilted slots and other surfaces have only `check_slot_within`."""
     level = slot.rotation[2, 2] > UPRIGHT and surface.T_world_object.rotation[2, 2] > UPRIGHT
-    if not level or surface.geometry.kind.value != "box":
+    if not level or surface.geometry.kind.value not in ("box", "cylinder"):
         return
     top = float(world_corners(surface)[:, 2].max())
     height = float(slot.translation[2]) - top
