@@ -25,6 +25,36 @@ def read_text(path: Path) -> str:
     return fileio.read_text(path)
 
 
+# the sections of a domain or problem, each a list directly inside (define ...)
+_SECTIONS = frozenset(
+    [
+        ":domain",
+        ":requirements",
+        ":types",
+        ":constants",
+        ":predicates",
+        ":functions",
+        ":action",
+        ":derived",
+        ":objects",
+        ":init",
+        ":goal",
+        ":metric",
+    ]
+)
+
+
+def section_hint(stack: list[list], word: str, lineno: int) -> str:
+    """Where a ')' is likely missing, for an unbalanced file's message: "" unless `word`, the first
+    token of the list just opened on line `lineno`, is a section keyword (`:goal`) that opens deeper
+    than directly inside (define ...) — the section before it was left open. `stack`: the lists
+    open now, the root first."""
+    if stack[-1] or word not in _SECTIONS or len(stack) <= 3:
+        return ""
+    inside = next((str(s[0]) for s in stack[2:-1] if s and s[0] in _SECTIONS), "another list")
+    return f"; a ')' is likely missing before line {lineno}, where ({word} opens inside ({inside}"
+
+
 def parse_sexpr(text: str, source: str = "<text>", lines_out: dict[int, int] | None = None) -> list:
     """Parse PDDL text (`;` comments) into nested lists of lower-case tokens.
 
@@ -34,6 +64,7 @@ def parse_sexpr(text: str, source: str = "<text>", lines_out: dict[int, int] | N
     """
     stack: list[list] = [[]]
     lines: list[int] = []
+    misplaced = ""  # where a section keyword first opened inside another section: the ')' missing before it
     for lineno, line in enumerate(text.splitlines(), start=1):
         for token in re.findall(r"\(|\)|[^\s()]+", line.split(";", 1)[0]):
             if token == "(":
@@ -48,9 +79,11 @@ def parse_sexpr(text: str, source: str = "<text>", lines_out: dict[int, int] | N
                     lines_out[id(done)] = line_open
                 stack[-1].append(done)
             else:
-                stack[-1].append(token.lower())
+                word = token.lower()
+                misplaced = misplaced or section_hint(stack, word, lineno)
+                stack[-1].append(word)
     if len(stack) > 1:
-        raise PDDLSyntaxError(f"{source}: line {lines[-1]}: '(' is never closed")
+        raise PDDLSyntaxError(f"{source}: line {lines[-1]}: '(' is never closed{misplaced}")
     return stack[0]
 
 

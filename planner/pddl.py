@@ -16,6 +16,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from goalscene.domain.errors import PDDLSyntaxError
+from goalscene.domain.pddl_reader import section_hint
 
 NAME_RULE = "PDDL names start with a letter and hold ASCII letters, digits, '-' and '_'"
 _TOKEN = re.compile(r"\(|\)|[^\s()]+")
@@ -55,6 +56,7 @@ def read_sexprs(text: str, source: str) -> list:
     """
     stack: list[list] = [[]]
     opened: list[int] = []
+    misplaced = ""  # where a section first opened inside another one (`section_hint`)
     for lineno, line in enumerate(text.splitlines(), start=1):
         for raw in _TOKEN.findall(line.split(";", 1)[0]):
             if raw == "(":
@@ -69,9 +71,10 @@ def read_sexprs(text: str, source: str) -> list:
             else:
                 token = raw.lower()
                 _check_token(token, raw, lineno, source)
+                misplaced = misplaced or section_hint(stack, token, lineno)
                 stack[-1].append(Token(token, lineno))
     if len(stack) > 1:
-        raise PDDLSyntaxError(f"{source}: line {opened[-1]}: '(' is never closed")
+        raise PDDLSyntaxError(f"{source}: line {opened[-1]}: '(' is never closed{misplaced}")
     return stack[0]
 
 

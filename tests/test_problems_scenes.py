@@ -163,6 +163,27 @@ def test_sexpr_reader_reports_unbalanced_parentheses():
         parse_sexpr("(a))", "x.pddl")
 
 
+_OPEN_INIT = """(define (problem p) (:domain tabletop)
+  (:objects a - movable)
+  (:init (handempty fetch)
+    (on a table) (clear a)
+  (:goal (on a table)))
+"""
+
+
+def test_an_unclosed_section_is_placed_by_the_next_section_keyword():
+    """Both PDDL readers (the goal-scene loader's and the planner front end's) point at the line
+    before which a ')' is missing, not only at (define ...), the list left open at the end."""
+    from goalscene.planner.pddl import read_sexprs
+
+    hint = r"line 1: '\(' is never closed; a '\)' is likely missing before line 5, where \(:goal opens inside \(:init$"
+    for read in (parse_sexpr, read_sexprs):
+        with pytest.raises(PDDLSyntaxError, match=hint):
+            read(_OPEN_INIT, "p.pddl")
+        with pytest.raises(PDDLSyntaxError, match=r"never closed$"):  # no section after the slip: no hint
+            read(_OPEN_INIT.replace("(:goal (on a table))", ""), "p.pddl")
+
+
 @pytest.mark.parametrize("scene", ["container", "rearrange10"])
 def test_pddl_writer_round_trip(tmp_path, scene):
     """A problem written with UP's PDDLWriter reads back with the same objects, init and goal,
