@@ -17,7 +17,7 @@ import numpy as np
 
 from goalscene.domain.errors import SceneFormatError, UnknownObjectError, choices_message
 from goalscene.domain.pddl_reader import Fact, ProblemText
-from goalscene.domain.types import Geometry, ObjectRole, Pose, Scene, SceneObject
+from goalscene.domain.types import Geometry, ObjectRole, Pose, Scene, SceneObject, ShapeKind
 
 POSE_TOLERANCE = 1e-3  # [m] or [rad]: how closely an initial pose must match its pose symbol
 # A slot's origin lies within its surface's or container's world box, with SLOT_TOLERANCE [m] to
@@ -25,6 +25,7 @@ POSE_TOLERANCE = 1e-3  # [m] or [rad]: how closely an initial pose must match it
 # origin is its object's origin less the bottom offset, so it may lie well above the top face).
 SLOT_TOLERANCE = 0.05
 SLOT_RISE = 0.3
+UPRIGHT = 0.985  # cos 10 deg: a slot or surface whose z axis is this close to the world's is level
 
 
 def bottom_offset(geometry: Geometry) -> float:
@@ -140,10 +141,8 @@ def check_over(obj: SceneObject, support: SceneObject, where: str) -> None:
     """SceneFormatError unless `obj`'s centre (its bounding box's, in the world) lies over `support`'s
     footprint: the xy extent [m] of support's model-frame bounding box placed in the world (within
     POSE_TOLERANCE)."""
-    from goalscene.domain.shapes import geometry_bounds  # STL / OBJ vertices without trimesh
-
     xy = world_corners(support)[:, :2]
-    centre = (obj.T_world_object.matrix @ np.append(geometry_bounds(obj.geometry).mean(axis=0), 1.0))[:2]
+    centre = _box_frame(obj)[0].translation[:2]
     if np.any(centre < xy.min(axis=0) - POSE_TOLERANCE) or np.any(centre > xy.max(axis=0) + POSE_TOLERANCE):
         raise SceneFormatError(
             f"{where}: object.{obj.name}: :init says (on {obj.name} {support.name}) but its centre "
@@ -180,15 +179,12 @@ def check_slot_within(name: str, slot: Pose, holder: SceneObject, relation: str,
         )
 
 
-UPRIGHT = 0.985  # cos 10 deg: a slot or surface whose z axis is this close to the world's is level
-
-
 def check_slot_on_top(name: str, slot: Pose, surface: SceneObject, where: str) -> None:
     """SceneFormatError unless a level slot on a level box or cylinder surface lies on its top face
     (within SLOT_TOLERANCE / 5 [m]): one 20 cm in the air or 5 cm inside the table is a typing
     slip. Tilted slots and other surfaces have only `check_slot_within`."""
     level = slot.rotation[2, 2] > UPRIGHT and surface.T_world_object.rotation[2, 2] > UPRIGHT
-    if not level or surface.geometry.kind.value not in ("box", "cylinder"):
+    if not level or surface.geometry.kind not in (ShapeKind.BOX, ShapeKind.CYLINDER):
         return
     top = float(world_corners(surface)[:, 2].max())
     height = float(slot.translation[2]) - top
@@ -200,15 +196,20 @@ def check_slot_on_top(name: str, slot: Pose, surface: SceneObject, where: str) -
         )
 
 
+def _box_frame(obj: SceneObject) -> tuple[Pose, np.ndarray]:
+    """`obj`'s model-frame bounding box as (T_world_box: its pose, centred on the box; half extents (3,) [m])."""
+    from goalscene.domain.shapes import geometry_bounds  # STL / OBJ vertices without trimesh
+
+    lo, hi = geometry_bounds(obj.geometry)
+    return obj.T_world_object @ Pose.from_xyz_rpy((lo + hi) / 2), (hi - lo) / 2
+
+
 def _in_footprint(points: np.ndarray, obj: SceneObject, shrink: float = 1.0) -> np.ndarray:
     """Whether each world point (N, 3) lies over `obj`'s model-frame bounding box (its xy extent,
     scaled by `shrink` about its centre), in obj's own frame."""
-    from goalscene.domain.shapes import geometry_bounds
-
-    lo, hi = geometry_bounds(obj.geometry)
-    centre, half = (lo + hi) / 2, shrink * (hi - lo) / 2
-    local = obj.T_world_object.inverse().apply(points) - centre
-    return np.all(np.abs(local[:, :2]) <= half[:2], axis=1)
+    T_world_box, half = _box_frame(obj)
+    local = T_world_box.inverse().apply(points)
+    return np.all(np.abs(local[:, :2]) <= shrink * half[:2], axis=1)
 
 
 def check_slot_uncovered(name: str, slot: Pose, movables: list[SceneObject], where: str) -> None:
@@ -228,14 +229,10 @@ def check_slot_uncovered(name: str, slot: Pose, movables: list[SceneObject], whe
 def check_apart(a: SceneObject, b: SceneObject, where: str) -> None:
     """SceneFormatError if two movables overlap at the start: the centre of one's bounding box lies
     inside the other's, shrunk to 80 % (a coarse test: it never rejects objects that only touch)."""
-    from goalscene.domain.shapes import geometry_bounds
-
     for p, q in ((a, b), (b, a)):
-        lo, hi = geometry_bounds(p.geometry)
-        centre = p.T_world_object.apply(((lo + hi) / 2)[None, :])
-        qlo, qhi = geometry_bounds(q.geometry)
-        local = q.T_world_object.inverse().apply(centre)[0] - (qlo + qhi) / 2
-        if np.all(np.abs(local) <= 0.8 * (qhi - qlo) / 2):
+        centre = _box_frame(p)[0].translation
+        T_world_box, half = _box_frame(q)
+        if np.all(np.abs(T_world_box.inverse().apply(centre[None, :])[0]) <= 0.8 * half):
             raise SceneFormatError(
                 f"{where}: object.{p.name} and object.{q.name} overlap in the initial world "
                 f"({p.name}'s centre lies inside {q.name})"

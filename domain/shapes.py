@@ -39,7 +39,8 @@ def geometry_bounds(geometry: Geometry) -> np.ndarray:
 
     The same as `geometry_mesh(geometry).bounds`, but without trimesh (nor SciPy), which is what the
     goal-scene cross-check needs: a primitive's come from its size, and a mesh file that
-    domain.meshio can read is not loaded as a triangle mesh. Any other file goes through trimesh, so it fails with `geometry_mesh`'s errors.
+    domain.meshio can read is not loaded as a triangle mesh. Any other file goes through trimesh,
+    so it fails with `geometry_mesh`'s errors.
     """
     return _bounds(geometry).copy()
 
