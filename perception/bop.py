@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from goalscene.domain.errors import InputFileError, SceneFormatError
-from goalscene.domain.sidecar_fields import MAX_SIZE
+from goalscene.domain.sidecar_fields import bounded
 from goalscene.domain.types import CameraIntrinsics, Pose
 from goalscene.perception.frame_fields import (
     ImageSizeWarning,
@@ -242,8 +242,7 @@ def _read_scene_gt(path: Path) -> dict[int, list[tuple[int, Pose]]]:
                 raise SceneFormatError(f"{ew}: 'cam_R_m2c' and 'cam_t_m2c' must be lists of numbers") from None
             if R.size != 9 or t.size != 3 or not np.all(np.isfinite(t)):
                 raise SceneFormatError(f"{ew}: 'cam_R_m2c' needs 9 numbers and 'cam_t_m2c' 3 finite ones")
-            if np.abs(t).max() > 1000.0 * MAX_SIZE:
-                raise SceneFormatError(f"{ew}: 'cam_t_m2c' goes beyond the {MAX_SIZE:g} m a scene may span")
+            bounded(tuple((t.reshape(3) / 1000.0).tolist()), f"{ew}: 'cam_t_m2c' [m]")
             R, err = checked_rotation(R.reshape(3, 3), ew, "cam_R_m2c")
             if err > 1e-9:
                 errors.append(err)

@@ -25,7 +25,7 @@ from goalscene.domain.errors import (
     choices_message,
     quoted,
 )
-from goalscene.domain.sidecar_fields import MAX_SIZE
+from goalscene.domain.sidecar_fields import bounded
 from goalscene.domain.types import ObjectEstimate, Pose, Scene, SceneEstimate
 from goalscene.perception.frames import Frame
 
@@ -180,8 +180,7 @@ def estimate_from_dict(d: dict, source: str = "estimate") -> SceneEstimate:
             T = Pose(value)
         except (TypeError, ValueError) as exc:
             raise SceneFormatError(f"{source}: {what}: not a rigid transform ({exc})") from None
-        if np.abs(T.translation).max() > MAX_SIZE:
-            raise SceneFormatError(f"{source}: {what}: its translation goes beyond the {MAX_SIZE:g} m a scene may span")
+        bounded(tuple(T.translation.tolist()), f"{source}: {what} translation")
         return T
 
     def number(table: dict, key: str, where: str) -> float:

@@ -84,7 +84,7 @@ def test_garbled_bop_files_are_one_line(tmp_path, capsys):
     gt = json.loads((scene / "scene_gt.json").read_text())
     gt["0"][0]["cam_t_m2c"] = [1e300, 0.0, 700.0]
     (scene / "scene_gt.json").write_text(json.dumps(gt))
-    assert "'cam_t_m2c' goes beyond the 100 m" in one_line_error(argv, 5, capsys)
+    assert "'cam_t_m2c' [m]: [1e+297, 0.0, 0.7] goes beyond the 100 m" in one_line_error(argv, 5, capsys)
 
 
 def test_nonsensical_estimator_options_are_one_line(frame, tmp_path, capsys):

@@ -124,14 +124,17 @@ def test_an_estimate_whose_two_poses_disagree_is_a_scene_format_error(shift, tur
         ("abc", r"not a rigid transform \(expected an array of shape \(4, 4\) of numbers, got 'abc'\)"),
         ([[1, 0, 0, 0]] * 3 + [[0, 0, 1]], r"not a rigid transform \(expected an array .* of numbers, got \[\["),
         ([[1e308, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], r"not a rigid transform .*orthonormal"),
-        ([[1, 0, 0, 1e300], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], r"its translation goes beyond the 100 m"),
+        (
+            [[1, 0, 0, 1e300], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]],
+            r"translation: \[1e\+300, 0\.0, 0\.0\] goes beyond the 100 m",
+        ),
     ],
 )
 def test_an_estimate_pose_that_is_no_matrix_or_beyond_any_scene_is_one_line(value, words, recwarn):
     f = _table_frame(Pose.from_xyz_rpy([0, 0, 1.0], [np.pi, 0, 0]))
     d = estimate_to_dict(GroundTruthEstimator().estimate(f, ["a", "b"], np.random.default_rng(0)))
     d["objects"][0]["T_camera_object"] = value
-    with pytest.raises(SceneFormatError, match=rf"^est\.json: object 'a' T_camera_object: {words}"):
+    with pytest.raises(SceneFormatError, match=rf"^est\.json: object 'a' T_camera_object:? {words}"):
         estimate_from_dict(d, source="est.json")
     assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]  # no overflow warnings printed
 
