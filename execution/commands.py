@@ -34,8 +34,15 @@ def register(subparsers) -> None:
 
 def _add_run_options(p, out_help: str) -> None:
     from goalscene.perception.commands import add_estimator_options, non_negative_int
+    from goalscene.planner.commands import ENGINE_NAMES
+    from goalscene.planner.engines import RUN_ENGINE, RUN_TIMEOUT
 
     add_estimator_options(p)
+    p.add_argument(
+        "--engine",
+        default=RUN_ENGINE,
+        help=f"the task planner, one of {', '.join(ENGINE_NAMES)} (default {RUN_ENGINE}, {RUN_TIMEOUT:g} s a plan)",
+    )
     p.add_argument("--backend", default="sim", help="the robot backend: sim (MuJoCo, the default)")
     p.add_argument("--out", default=None, metavar="DIR", help=out_help)
     p.add_argument(
@@ -60,9 +67,11 @@ def cmd_run(args) -> int:
     from goalscene.execution.run import run_scene
     from goalscene.perception.commands import check_device, data_notes, estimator_from_args
     from goalscene.perception.frames import make_folder
+    from goalscene.planner.engines import get_engine
     from goalscene.problems import resolve_problem
 
     check_device(args.device)
+    get_engine(args.engine)  # an unknown engine too
     if args.estimator == "particle-filter":
         args.particles = args.particles or RUN_PARTICLES
         args.iterations = args.iterations or RUN_ITERATIONS
@@ -77,7 +86,7 @@ def cmd_run(args) -> int:
             estimator=estimator,
             backend=args.backend,
             out=out,
-            settings=LoopSettings(max_replans=args.max_replans),
+            settings=LoopSettings(max_replans=args.max_replans, engine=args.engine),
             progress=lambda line: print(line, flush=True),
         )
     print(

@@ -15,7 +15,9 @@ perceive, ground again — replanning until the goal scene holds.
 3. each action is refined (`execution.refine`), every trajectory re-validated densely against the
    belief and sent; a grasp that closes on nothing (or lifts nothing) is backed out of and retried
    with the next candidate (at most `max_grasp_retries`), then the scene is perceived afresh and
-   replanned for;
+   replanned for; an action that does not refine because of its slot (a placement there, or the
+   one after a pick that refines alone, has no reachable collision-free release) sets that slot
+   aside and replans with it not free, unless the goal names the slot;
 4. after each action the scene is observed and grounded again; when the facts differ from what the
    action should have left (`execution.strips.expected_after`, compared up to freshly named pose
    symbols) the loop replans from the new facts (at most `max_replans`);
@@ -25,6 +27,7 @@ perceive, ground again — replanning until the goal scene holds.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -32,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from goalscene.domain.errors import ExecutionError, GoalsceneError, PerceptionError
+from goalscene.domain.errors import ExecutionError, GoalsceneError, MotionError, PerceptionError, UnsolvableGoalError
 from goalscene.domain.scenefile import Fact, GoalScene
 from goalscene.domain.types import Action, ObjectRole, Plan, Pose, Scene, SceneEstimate, SceneObject
 from goalscene.execution.backend import HOLDING_MIN_OPENING, RobotBackend
@@ -50,6 +53,18 @@ OBSERVE = READY[0]  # the arm raised to the robot's left, out of the head camera
 Grounder = Callable[[Scene, GoalScene, str | None, Path | None], Grounded]
 # the task planner: (grounded goal scene, settings, step folder) -> Plan
 TaskPlanner = Callable[[Grounded, LoopSettings, Path | None], Plan]
+
+
+SLOT_PLACES = ("place", "put-in")  # the placements into a slot: (action ?r ?o ?support ?slot)
+
+
+class NotRefined(Exception):
+    """`Refiner.refine` found no refinement of an action (its MotionError is `error`): `Loop.run`
+    sets the slot at fault aside and replans, or raises `error`. Control flow inside the loop."""
+
+    def __init__(self, error: MotionError) -> None:
+        super().__init__(str(error))
+        self.error = error
 
 
 class GraspsFailed(Exception):
@@ -120,6 +135,7 @@ class Loop:
         self.retry_estimator = retry_estimator or estimator
         self._retry: BeliefTracker | None = None
         self.perception_time = 0.0  # [s] every estimate of the run so far (a failed one's included)
+        self.set_aside: dict[str, str] = {}  # slot -> why: not free for the planner from then on
 
     # --- perception and grounding -------------------------------------------------------------------
 
@@ -268,15 +284,18 @@ class Loop:
         failed: set[int] = set()
         self.refiner.goal_scene = g.goal_scene
         while True:
-            ref = self.refiner.refine(
-                action,
-                g.belief,
-                self.backend.joint_state().arm,
-                self.held,
-                next_action,
-                frozenset(failed),
-                last=last,
-            )
+            try:
+                ref = self.refiner.refine(
+                    action,
+                    g.belief,
+                    self.backend.joint_state().arm,
+                    self.held,
+                    next_action,
+                    frozenset(failed),
+                    last=last,
+                )
+            except MotionError as exc:
+                raise NotRefined(exc) from exc
             if self.out is not None:
                 self.out.write_refinement(step, ref, len(failed))
             ok = True
@@ -370,6 +389,22 @@ class Loop:
                 g = self.observe(step, g.belief, fresh=True)
                 queue = self._replan(state, g, step, f"{exc}; perceived afresh")
                 continue
+            except NotRefined as exc:  # nothing was sent: the world is as g has it
+                slot = self._slot_at_fault(action, queue[0] if queue else None, g, last)
+                if slot is None:
+                    raise exc.error from None
+                self.set_aside[slot] = str(exc)
+                step -= 1
+                why = (
+                    f"{action} does not refine"
+                    if action.name in SLOT_PLACES
+                    else f"no grasp {action} finds refines {queue[0]}"
+                )
+                try:
+                    queue = self._replan(state, g, step, f"{why}; slot {slot} set aside")
+                except UnsolvableGoalError:
+                    raise MotionError(f"{exc}; and no plan reaches the goal without slot {slot}") from None
+                continue
             if self.after_action is not None:
                 self.after_action(step)
             expected = expected_after(g.facts, action, self.goal_scene.domain)
@@ -404,12 +439,32 @@ class Loop:
                     state, g, step, f"facts differ from the expected: {', '.join(unexpected + missing)}"
                 )
 
+    def _slot_at_fault(self, action: Action, next_action: Action | None, g: Grounded, last: bool) -> str | None:
+        """The slot to set aside after `action` found no refinement in `g`'s belief: a failed
+        placement's slot, or the slot of the placement after a pick that refines alone; None where
+        the fault is not a slot's (a stack, a pick that fails alone) or the slot cannot be spared
+        (the goal names it, or it was set aside before)."""
+        place = next_action if action.name in PICKS else action
+        if place is None or place.name not in SLOT_PLACES:
+            return None
+        slot = place.args[3]
+        if slot in self.set_aside or any(slot in f.args for f in g.goal_scene.goal):
+            return None
+        if action.name in PICKS:
+            try:
+                self.refiner.refine(action, g.belief, self.backend.joint_state().arm, self.held, None, last=last)
+            except MotionError:
+                return None
+        return slot
+
     def _replan(self, state: _RunState, g: Grounded, step: int, why: str = "") -> list[Action]:
         if state.plans:
             state.replans += 1
             if state.replans > self.settings.max_replans:
                 raise ExecutionError(f"replanning limit ({self.settings.max_replans}) reached; last: {why}")
             self.progress(f"      replanning ({why})")
+        if self.set_aside:
+            g = dataclasses.replace(g, set_aside=frozenset(self.set_aside))
         plan = self.plan(g, self.settings, self.out.step_dir(step) if self.out is not None else None)
         state.plans.append(plan)
         if self.out is not None:

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 from goalscene.domain.scenefile import Fact, GoalScene
 from goalscene.domain.types import Plan, Scene, SceneEstimate
+from goalscene.planner.engines import RUN_ENGINE, RUN_TIMEOUT
 
 
 class RunStatus(str, enum.Enum):
@@ -18,13 +19,15 @@ class RunStatus(str, enum.Enum):
 @dataclass(frozen=True)
 class LoopSettings:
     """The loop's limits: replans, grasp retries per action, actions in all; the task planner's
-    engine and timeout [s]; each motion query's time limit [s]."""
+    engine and timeout [s] for each plan (default the anytime search bench/planning.py chose for
+    the loop: never longer than LAMA-first's plan, optimal wherever the optimum is known there);
+    each motion query's time limit [s]."""
 
     max_replans: int = 5
     max_grasp_retries: int = 3
     max_actions: int = 40
-    engine: str = "fast-downward"
-    plan_timeout: float = 60.0
+    engine: str = RUN_ENGINE
+    plan_timeout: float = RUN_TIMEOUT
     motion_time_limit: float = 1.0
 
 
@@ -41,6 +44,7 @@ class Grounded:
     warnings: tuple[str, ...] = ()
     perception_mode: str = ""  # 'tracked' from the carried-over belief, or 'global' (afresh)
     impossible: tuple[str, ...] = ()  # the warnings of estimates no physical scene has (floating, interpenetrating)
+    set_aside: frozenset[str] = frozenset()  # slots the loop set aside (a placement there failed): planned as not free
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from goalscene.domain.errors import UnknownChoiceError, UsageError, choices_message
+from goalscene.domain.fileio import read_text
 from goalscene.domain.scenefile import GoalScene, load_goal_scene
 from goalscene.domain.types import ObjectRole, Plan, Pose, Scene
 from goalscene.execution.loop import Grounded, Loop, LoopSettings, RunResult
@@ -80,11 +81,19 @@ def larger_budget(estimator: PoseEstimator, factor: int = RETRY_FACTOR) -> PoseE
 
 
 def plan_step(grounded: Grounded, settings: LoopSettings, step_dir: Path | None) -> Plan:
-    """Plan from a grounded goal scene (its problem file) with the settings' engine and timeout."""
-    from goalscene.planner.planning import plan_problem, raise_for_status
+    """Plan from a grounded goal scene (its problem file) with the settings' engine and timeout; the
+    slots `grounded.set_aside` are not free for the planner."""
+    from goalscene.planner.pddl import Atom, without_init_atoms
+    from goalscene.planner.planning import PDDLInput, PDDLSource, plan_problem, raise_for_status
 
     g = grounded.goal_scene
-    result = raise_for_status(plan_problem(g.problem, g.domain, settings.engine, settings.plan_timeout))
+    problem: PDDLInput = g.problem
+    if grounded.set_aside:
+        text = without_init_atoms(
+            read_text(g.problem), frozenset(Atom("free", (q,)) for q in grounded.set_aside), str(g.problem)
+        )
+        problem = PDDLSource(text, f"{g.problem} (slots {', '.join(sorted(grounded.set_aside))} set aside)")
+    result = raise_for_status(plan_problem(problem, g.domain, settings.engine, settings.plan_timeout))
     assert result.plan is not None
     return result.plan
 

@@ -204,6 +204,21 @@ def define_sections(top: list, kind: str, source: str) -> tuple[Token, list]:
     return head[1], body[1:]
 
 
+def without_init_atoms(text: str, atoms: frozenset[Atom], source: str) -> str:
+    """Problem `text` with the ground `atoms` taken out of its :init, written back as PDDL (one
+    line; comments dropped, names lower-cased); every other section as it was. PDDLSyntaxError as
+    `read_sexprs` and `define_sections` raise it."""
+    top = read_sexprs(text, source)
+    define_sections(top, "problem", source)
+    drop = {(a.predicate.lower(), *(x.lower() for x in a.args)) for a in atoms}
+
+    def kept(fact: SExpr) -> bool:
+        return not (isinstance(fact, list) and all(isinstance(x, Token) for x in fact) and tuple(fact) in drop)
+
+    body = [[part[0], *filter(kept, part[1:])] if part[:1] == [":init"] else part for part in top[0][2:]]
+    return show([*top[0][:2], *body]) + "\n"
+
+
 def literals(expr: SExpr) -> Literals | None:
     """`expr` as a conjunction of literals, or None when it is more than that."""
     parts = expr[1:] if isinstance(expr, list) and expr[:1] == ["and"] else [expr]

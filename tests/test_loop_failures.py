@@ -164,10 +164,12 @@ def test_grasps_that_hold_nothing_make_the_loop_perceive_afresh_and_replan(tmp_p
     assert any("closed on nothing" in line and "perceived afresh" in line for line in lines), lines
 
 
-def test_an_unknown_estimator_is_its_error_and_leaves_no_run_folder(tmp_path, capsys):
-    code = main(["run", "seed", "--estimator", "no-such-estimator", "--out", str(tmp_path / "run")])
+@pytest.mark.parametrize("option,valid", [("--estimator", "ground-truth"), ("--engine", "fast-downward-anytime")])
+def test_an_unknown_estimator_or_engine_is_its_error_and_leaves_no_run_folder(option, valid, tmp_path, capsys):
+    code = main(["run", "seed", option, "no-such-choice", "--out", str(tmp_path / "run")])
     assert code == UnknownChoiceError.exit_code == 11
-    assert "no-such-estimator" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "no-such-choice" in err and valid in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "run").exists()
 
 
