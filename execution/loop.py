@@ -4,6 +4,7 @@ perceive, ground again — replanning until the goal scene holds.
 `Loop.run` drives one goal scene on one `RobotBackend`:
 
 1. the goal scene's reach is checked (`check_reach`): an object or slot beyond the arm is an error,
+   as is a table or container that reaches into the robot's body (`check_body_clear`),
    as is a goal slot that needs a box or cylinder on another face (`placement.check_orientations`);
 2. from the observe pose (torso up, arm out of the camera's view) the head looks at the centre of
    the objects' extent, the depth frame is perceived (a `PoseEstimator` plugin), the belief
@@ -361,8 +362,9 @@ class Loop:
 
     def _run(self, state: _RunState) -> str:
         from goalscene.execution.placement import check_orientations
-        from goalscene.execution.reach import check_reach
+        from goalscene.execution.reach import check_body_clear, check_reach
 
+        check_body_clear(self.goal_scene, self.backend.T_world_base)
         check_reach(self.goal_scene, self.backend.T_world_base)
         check_orientations(self.goal_scene)
         self.to_observe_pose(self.goal_scene.initial)  # the first view too: torso up, arm out of view

@@ -44,11 +44,41 @@ def rot_z(a: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def top_offset(geometry: Geometry) -> float:
-    """How far [m] the highest point of `geometry` lies above its model origin, along model z."""
-    if geometry.kind in (ShapeKind.BOX, ShapeKind.CYLINDER, ShapeKind.SPHERE):
-        return bottom_offset(geometry)
-    return float(geometry_mesh(geometry).bounds[1, 2])
+def vertical_extent(geometry: Geometry, R_world_object: np.ndarray) -> tuple[float, float]:
+    """How far [m] the lowest point of `geometry` lies below its model origin and the highest above
+    it, along the world's vertical, at orientation `R_world_object` (3, 3): whatever face it rests on
+    (exact for primitives, centred on their origin; a mesh's vertices otherwise)."""
+    up = np.asarray(R_world_object, dtype=float)[2]  # the world's z in the model frame
+    kind = geometry.kind
+    if kind in (ShapeKind.BOX, ShapeKind.OPEN_BOX):
+        half = float(np.abs(up) @ np.asarray(geometry.size[:3], dtype=float)) / 2  # an open box's wall last
+        return half, half
+    if kind in (ShapeKind.CYLINDER, ShapeKind.OPEN_CYLINDER):
+        r, h = geometry.size[:2]
+        half = abs(up[2]) * h / 2 + r * math.sqrt(max(0.0, 1.0 - up[2] ** 2))
+        return half, half
+    if kind is ShapeKind.SPHERE:
+        return geometry.size[0], geometry.size[0]
+    z = geometry_mesh(geometry).vertices @ up
+    return float(-z.min()), float(z.max())
+
+
+def top_of(obj: SceneObject) -> float:
+    """The height [m] of `obj`'s highest point (world frame)."""
+    return float(obj.T_world_object.translation[2] + vertical_extent(obj.geometry, obj.T_world_object.rotation)[1])
+
+
+def bottom_of(obj: SceneObject) -> float:
+    """The height [m] of `obj`'s lowest point (world frame)."""
+    return float(obj.T_world_object.translation[2] - vertical_extent(obj.geometry, obj.T_world_object.rotation)[0])
+
+
+def level_yaw(R_world_object: np.ndarray) -> float:
+    """The yaw [rad] of the most nearly level of an object's model axes: its heading about the
+    vertical, whichever face it rests on (the x axis's when it lies level)."""
+    R = np.asarray(R_world_object, dtype=float)
+    axis = R[:, int(np.argmin(np.abs(R[2]) + 1e-9 * np.arange(3)))]
+    return math.atan2(axis[1], axis[0])
 
 
 def yaw_variants(geometry: Geometry) -> tuple[float, ...]:
@@ -100,24 +130,22 @@ def place_pose(goal_scene: GoalScene, action: Action, belief: Scene, held: Held)
     the perceived target's top face for stack. A box, cylinder or sphere keeps the face it rested
     on where it was picked and only turns about the vertical to the slot's yaw (its shape cannot tell the
     estimator which face is which, so the belief may have it on any; the grasp, in its model
-    frame, then stays the same motion of the gripper); a mesh takes the slot's orientation."""
+    frame, then stays the same motion of the gripper); a mesh takes the slot's orientation, and on
+    a stack keeps its face too. The target's top and headings hold whatever face it rests on."""
     if action.name in ("place", "put-in"):
         slot = goal_scene.poses[action.args[3]]
         base, R_slot = slot.translation, slot.rotation
     else:
         target = belief.get(action.args[2])
         T_t = target.T_world_object
-        base = np.array([*T_t.translation[:2], T_t.translation[2] + top_offset(target.geometry)])
-        R_slot = rot_z(math.atan2(T_t.rotation[1, 0], T_t.rotation[0, 0]))
+        base = np.array([*T_t.translation[:2], top_of(target)])
+        R_slot = rot_z(level_yaw(T_t.rotation))
     primitive = held.geometry.kind in (ShapeKind.BOX, ShapeKind.CYLINDER, ShapeKind.SPHERE)
-    if not primitive or held.R_world_picked is None:
+    if (not primitive and action.name != "stack") or held.R_world_picked is None:
         return Pose.from_rt(R_slot, base + [0.0, 0.0, bottom_offset(held.geometry)])
     R_cur = held.R_world_picked
-    axis = R_cur[:, 0] if abs(R_cur[2, 0]) < 0.9 else R_cur[:, 1]
-    turn = math.atan2(R_slot[1, 0], R_slot[0, 0]) - math.atan2(axis[1], axis[0])
-    R = rot_z(turn) @ R_cur
-    lowest = float(np.min(geometry_mesh(held.geometry).vertices @ R[2]))
-    return Pose.from_rt(R, base + [0.0, 0.0, -lowest])
+    R = rot_z(math.atan2(R_slot[1, 0], R_slot[0, 0]) - level_yaw(R_cur)) @ R_cur
+    return Pose.from_rt(R, base + [0.0, 0.0, vertical_extent(held.geometry, R)[0]])
 
 
 def release_poses(rest: Pose, geometry: Geometry) -> list[Pose]:
@@ -144,11 +172,10 @@ def inside_footprint(obj: SceneObject, point_world: np.ndarray) -> bool:
 def lift_height(name: str, belief: Scene, T_world_object: Pose) -> float:
     """How far [m] to lift the object `name` at `T_world_object` straight up: LIFT, or out of its container."""
     lift = LIFT
-    bottom = T_world_object.translation[2] - bottom_offset(belief.get(name).geometry)
+    bottom = bottom_of(SceneObject(name, ObjectRole.MOVABLE, belief.get(name).geometry, T_world_object))
     for o in belief.objects:
         if o.role is ObjectRole.CONTAINER and inside_footprint(o, T_world_object.translation):
-            top = o.T_world_object.translation[2] + top_offset(o.geometry)
-            lift = max(lift, top - bottom + CLEARANCE)
+            lift = max(lift, top_of(o) - bottom + CLEARANCE)
     return lift
 
 
@@ -156,12 +183,12 @@ def support_of(name: str, belief: Scene) -> tuple[str, ...]:
     """The objects directly under `name`'s footprint centre (what it may touch while lifted off)."""
     obj = belief.get(name)
     p = obj.T_world_object.translation
-    bottom = p[2] - bottom_offset(obj.geometry)
+    bottom = bottom_of(obj)
     out = []
     for o in belief.objects:
         if o.name == name:
             continue
-        top = o.T_world_object.translation[2] + top_offset(o.geometry)
+        top = top_of(o)
         if (inside_footprint(o, p) and abs(top - bottom) < SUPPORT_GAP) or (
             o.role is ObjectRole.CONTAINER and inside_footprint(o, p)
         ):
