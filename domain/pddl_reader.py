@@ -109,6 +109,7 @@ class ProblemText:
     goal_lines: Mapping[int, int] = field(
         default_factory=lambda: MappingProxyType({})
     )  # id(a list in `goal`) -> its line (parse_sexpr)
+    source: str = ""  # the file it was read from
 
 
 def _typed_list(tokens: list, source: str) -> dict[str, str]:
@@ -163,7 +164,7 @@ def read_problem_text(path: Path) -> ProblemText:
             goal = part[1]
     if goal is None:
         raise PDDLSyntaxError(f"{source}: no :goal")
-    return ProblemText(name, MappingProxyType(objects), init, goal, MappingProxyType(lines))
+    return ProblemText(name, MappingProxyType(objects), init, goal, MappingProxyType(lines), source)
 
 
 _CONNECTIVES = {"and", "or", "not", "imply"}

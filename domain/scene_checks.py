@@ -119,7 +119,8 @@ def check_initial_world(
         ]
         if len(held) != 1:
             raise SceneFormatError(
-                f"{text.name}: :init must put movable '{name}' in exactly one place (on, in or has), found {len(held)}"
+                f"{text.source or text.name}: :init must put movable '{name}' in exactly one place (on, in or has), "
+                f"found {len(held)}"
             )
     if by_hand:
         _check_hand_written(text, initial, poses, where)

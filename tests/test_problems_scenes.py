@@ -144,8 +144,9 @@ def test_object_without_sidecar_entry(tmp_path):
 def test_init_must_place_each_movable_once(tmp_path):
     problem, _ = _copy(tmp_path)
     problem.write_text(problem.read_text().replace("(on spray2 table) ", ""))
-    with pytest.raises(SceneFormatError, match="spray2"):
+    with pytest.raises(SceneFormatError, match="spray2") as caught:
         load_goal_scene(problem)
+    assert str(caught.value).startswith(f"{problem}: :init must put movable 'spray2' in exactly one place")
 
 
 def test_unknown_object_in_goal(tmp_path):
