@@ -1,23 +1,43 @@
-"""A minimal PDDL s-expression reader: problem files' objects, :init and :goal, no Unified Planning.
+"""The PDDL s-expression reader of goalscene, and a goal scene's objects, :init and :goal from it.
 
-`parse_sexpr` turns PDDL text into nested lists of lower-case tokens (with the line of every list);
+`read_sexprs` turns PDDL text into nested lists of lower-case `Token`s, each with its line, and
+checks every token is a PDDL name, keyword, variable or number; it is the one reader, used by the
+goal-scene loader here and by the planner's front end (`planner.pddl`, `planner.frontend`).
 `read_problem_text` takes a problem file's typed objects, initial facts and goal formula from it;
 `goal_facts` reads a goal scene's goal (one atom or a conjunction of atoms) as `Fact`s. Loading a
-goal scene (`domain.scenefile`) needs no more; the planner parses the same files with UP.
+goal scene (`domain.scenefile`) needs no more.
 """
 
 from __future__ import annotations
 
 import re
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
 
 from goalscene.domain import fileio
 from goalscene.domain.errors import PDDLSyntaxError, UnknownObjectError, choices_message
 
-SExpr = str | list  # a token, or a list of s-expressions
+NAME_RULE = "PDDL names start with a letter and hold ASCII letters, digits, '-' and '_'"
+_TOKEN = re.compile(r"\(|\)|[^\s()]+")
+_NAME = re.compile(r"[a-z][a-z0-9_-]*\Z")
+_NUMBER = re.compile(r"-?\d+(\.\d+)?\Z")
+_OPERATORS = {"-", "=", "<", ">", "<=", ">=", "+", "*", "/"}
+
+
+class Token(str):
+    """A lower-case PDDL token that remembers the 1-based `line` it came from."""
+
+    line: int
+
+    def __new__(cls, text: str, line: int) -> Token:
+        token = super().__new__(cls, text)
+        token.line = line
+        return token
+
+
+SExpr = Token | list  # a token, or a list of s-expressions
 
 
 def read_text(path: Path) -> str:
@@ -55,36 +75,58 @@ def section_hint(stack: list[list], word: str, lineno: int) -> str:
     return f"; a ')' is likely missing before line {lineno}, where ({word} opens inside ({inside}"
 
 
-def parse_sexpr(text: str, source: str = "<text>", lines_out: dict[int, int] | None = None) -> list:
-    """Parse PDDL text (`;` comments) into nested lists of lower-case tokens.
+def _check_token(token: str, raw: str, lineno: int, source: str) -> None:
+    body = token[1:] if token[:1] in (":", "?") else token
+    if _NAME.match(body) or _NUMBER.match(token) or token in _OPERATORS:
+        return
+    raise PDDLSyntaxError(f"{source}: {NAME_RULE}: {raw!r} on line {lineno}")
 
-    Returns the list of top-level expressions; unbalanced parentheses raise PDDLSyntaxError naming
-    `source` and the line. `lines_out`, if given, receives id(list) -> the 1-based line of its '('
-    for every list parsed (valid for as long as that list lives).
+
+def read_sexprs(text: str, source: str = "<text>") -> list:
+    """The top-level s-expressions of PDDL `text` (`;` comments), tokens lower-cased.
+
+    PDDLSyntaxError names `source` and the line of an unbalanced parenthesis (with `section_hint`'s
+    guess of where a ')' is missing) or of a token that is not a PDDL name, keyword (`:name`),
+    variable (`?name`) or number.
     """
     stack: list[list] = [[]]
-    lines: list[int] = []
-    misplaced = ""  # where a section keyword first opened inside another section: the ')' missing before it
+    opened: list[int] = []
+    misplaced = ""  # where a section first opened inside another one (`section_hint`)
     for lineno, line in enumerate(text.splitlines(), start=1):
-        for token in re.findall(r"\(|\)|[^\s()]+", line.split(";", 1)[0]):
-            if token == "(":
+        for raw in _TOKEN.findall(line.split(";", 1)[0]):
+            if raw == "(":
                 stack.append([])
-                lines.append(lineno)
-            elif token == ")":
+                opened.append(lineno)
+            elif raw == ")":
                 if len(stack) == 1:
                     raise PDDLSyntaxError(f"{source}: line {lineno}: unexpected ')'")
                 done = stack.pop()
-                line_open = lines.pop()
-                if lines_out is not None:
-                    lines_out[id(done)] = line_open
+                opened.pop()
                 stack[-1].append(done)
             else:
-                word = token.lower()
-                misplaced = misplaced or section_hint(stack, word, lineno)
-                stack[-1].append(word)
+                token = raw.lower()
+                _check_token(token, raw, lineno, source)
+                misplaced = misplaced or section_hint(stack, token, lineno)
+                stack[-1].append(Token(token, lineno))
     if len(stack) > 1:
-        raise PDDLSyntaxError(f"{source}: line {lines[-1]}: '(' is never closed{misplaced}")
+        raise PDDLSyntaxError(f"{source}: line {opened[-1]}: '(' is never closed{misplaced}")
     return stack[0]
+
+
+def line_of(expr: SExpr) -> int:
+    """The line of the first token in `expr` (0 if it holds none)."""
+    if isinstance(expr, Token):
+        return expr.line
+    for sub in expr:
+        line = line_of(sub)
+        if line:
+            return line
+    return 0
+
+
+def show(expr: SExpr) -> str:
+    """`expr` written back as PDDL text."""
+    return str(expr) if isinstance(expr, str) else "(" + " ".join(show(e) for e in expr) + ")"
 
 
 @dataclass(frozen=True)
@@ -106,9 +148,6 @@ class ProblemText:
     objects: Mapping[str, str]  # object -> declared type
     init: tuple[Fact, ...]
     goal: SExpr
-    goal_lines: Mapping[int, int] = field(
-        default_factory=lambda: MappingProxyType({})
-    )  # id(a list in `goal`) -> its line (parse_sexpr)
     source: str = ""  # the file it was read from
 
 
@@ -123,39 +162,34 @@ def _typed_list(tokens: list, source: str) -> dict[str, str]:
             typ = next(it, None)
             if not isinstance(typ, str):
                 raise PDDLSyntaxError(f"{source}: '-' without a type in :objects")
-            out.update((p, typ) for p in pending)
+            out.update((str(p), str(typ)) for p in pending)
             pending = []
         else:
             pending.append(tok)
-    out.update((p, "object") for p in pending)
+    out.update((str(p), "object") for p in pending)
     return out
 
 
 def _fact(expr: SExpr, source: str) -> Fact:
     if not isinstance(expr, list) or not expr or not all(isinstance(t, str) for t in expr):
-        raise PDDLSyntaxError(f"{source}: expected an atom (predicate arg ...), got {_show(expr)}")
-    return Fact(expr[0], tuple(expr[1:]))
-
-
-def _show(expr: SExpr) -> str:
-    return expr if isinstance(expr, str) else "(" + " ".join(_show(e) for e in expr) + ")"
+        raise PDDLSyntaxError(f"{source}: expected an atom (predicate arg ...), got {show(expr)}")
+    return Fact(str(expr[0]), tuple(str(t) for t in expr[1:]))
 
 
 def read_problem_text(path: Path) -> ProblemText:
     """Objects, initial facts and goal of the PDDL problem at `path` (syntax checked minimally)."""
     source = str(path)
-    lines: dict[int, int] = {}
-    top = parse_sexpr(read_text(path), source, lines)
+    top = read_sexprs(read_text(path), source)
     if len(top) != 1 or not isinstance(top[0], list) or top[0][:1] != ["define"]:
         raise PDDLSyntaxError(f"{source}: expected one (define (problem ...) ...)")
     name, objects, goal = "", {}, None
     init: tuple[Fact, ...] = ()
     for part in top[0][1:]:
         if not isinstance(part, list) or not part:
-            raise PDDLSyntaxError(f"{source}: unexpected {_show(part)} in define")
+            raise PDDLSyntaxError(f"{source}: unexpected {show(part)} in define")
         head = part[0]
         if head == "problem" and len(part) == 2:
-            name = part[1]
+            name = str(part[1])
         elif head == ":objects":
             objects = _typed_list(part[1:], source)
         elif head == ":init":
@@ -164,7 +198,7 @@ def read_problem_text(path: Path) -> ProblemText:
             goal = part[1]
     if goal is None:
         raise PDDLSyntaxError(f"{source}: no :goal")
-    return ProblemText(name, MappingProxyType(objects), init, goal, MappingProxyType(lines), source)
+    return ProblemText(name, MappingProxyType(objects), init, goal, source)
 
 
 _CONNECTIVES = {"and", "or", "not", "imply"}
@@ -189,19 +223,19 @@ def check_goal_objects(problem: ProblemText, source: str) -> None:
             raise UnknownObjectError(f"{source}: goal: " + choices_message("object", name, list(problem.objects)))
 
 
-def goal_facts(goal: SExpr, source: str, lines: Mapping[int, int] = MappingProxyType({})) -> tuple[Fact, ...]:
+def goal_facts(goal: SExpr, source: str) -> tuple[Fact, ...]:
     """The atoms of a goal scene: a single atom or a conjunction of atoms.
 
     A goal scene's goal is one desired scene, so `not`, `or`, `imply` and quantifiers (which the
     planner front end accepts in a goal without a sidecar) raise PDDLSyntaxError with the line
-    (from `lines`, ProblemText.goal_lines) and the words of the planner's "expected an atom".
+    and the words of the planner's "expected an atom".
     """
     parts = goal[1:] if isinstance(goal, list) and goal[:1] == ["and"] else [goal]
     for e in parts:
         if not isinstance(e, list) or not e or not all(isinstance(t, str) for t in e) or e[0] in _NOT_ATOMS:
-            at = f"line {lines[id(e)]}: " if isinstance(e, list) and id(e) in lines else ""
+            at = f"line {line_of(e)}: " if line_of(e) else ""
             raise PDDLSyntaxError(
-                f"{source}: {at}:goal: expected an atom, got {_show(e)} (a goal scene with a sidecar is one "
+                f"{source}: {at}:goal: expected an atom, got {show(e)} (a goal scene with a sidecar is one "
                 "desired scene, a conjunction of atoms; without the sidecar the planner takes any formula)"
             )
     return tuple(_fact(e, source) for e in parts)

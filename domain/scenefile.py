@@ -26,8 +26,8 @@ from goalscene.domain.pddl_reader import (  # the PDDL reader's names, importabl
     ProblemText,
     check_goal_objects,
     goal_facts,
-    parse_sexpr,
     read_problem_text,
+    read_sexprs,
     read_text,
 )
 from goalscene.domain.scene_checks import bottom_offset, check_declared, check_initial_world, facts_by
@@ -44,8 +44,8 @@ __all__ = [
     "check_goal_objects",
     "goal_facts",
     "load_goal_scene",
-    "parse_sexpr",
     "read_problem_text",
+    "read_sexprs",
     "read_text",
     "sidecar_path",
 ]
@@ -164,7 +164,7 @@ def load_goal_scene(problem: str | Path) -> GoalScene:
         poses=MappingProxyType(poses),
         geometries=MappingProxyType(geometries),
         init=text.init,
-        goal=goal_facts(text.goal, str(problem), text.goal_lines),
+        goal=goal_facts(text.goal, str(problem)),
         models=MappingProxyType(models),
         slot_sizes=MappingProxyType(slot_sizes),
         frame=frame,

@@ -1,4 +1,5 @@
-"""A small PDDL reader for the planner's front end: tokens with line numbers, user-worded errors.
+"""The planner front end's PDDL models: tokens with line numbers (`domain.pddl_reader`'s one
+reader, re-exported here), user-worded errors.
 
 It reads the typed-STRIPS part of PDDL that goalscene's domains use (types, constants, predicates,
 actions whose preconditions and effects are conjunctions of literals) into `DomainModel` and
@@ -11,87 +12,16 @@ their plans with Unified Planning instead of `planner.simulate`.
 
 from __future__ import annotations
 
-import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 from goalscene.domain.errors import PDDLSyntaxError
-from goalscene.domain.pddl_reader import section_hint
+from goalscene.domain.pddl_reader import NAME_RULE, SExpr, Token, line_of, read_sexprs, show
 
-NAME_RULE = "PDDL names start with a letter and hold ASCII letters, digits, '-' and '_'"
-_TOKEN = re.compile(r"\(|\)|[^\s()]+")
-_NAME = re.compile(r"[a-z][a-z0-9_-]*\Z")
-_NUMBER = re.compile(r"-?\d+(\.\d+)?\Z")
-_OPERATORS = {"-", "=", "<", ">", "<=", ">=", "+", "*", "/"}
+__all__ = ["NAME_RULE", "SExpr", "Token", "line_of", "read_sexprs", "show"]  # the one reader, domain.pddl_reader's
+
 _CONNECTIVES = {"and", "not", "or", "imply", "forall", "exists", "when", "="}
 _LISTED = 12  # at most this many valid choices are listed in a message
-
-
-class Token(str):
-    """A lower-case PDDL token that remembers the 1-based `line` it came from."""
-
-    line: int
-
-    def __new__(cls, text: str, line: int) -> Token:
-        token = super().__new__(cls, text)
-        token.line = line
-        return token
-
-
-SExpr = Token | list  # a token, or a list of s-expressions
-
-
-def _check_token(token: str, raw: str, lineno: int, source: str) -> None:
-    body = token[1:] if token[:1] in (":", "?") else token
-    if _NAME.match(body) or _NUMBER.match(token) or token in _OPERATORS:
-        return
-    raise PDDLSyntaxError(f"{source}: {NAME_RULE}: {raw!r} on line {lineno}")
-
-
-def read_sexprs(text: str, source: str) -> list:
-    """The top-level s-expressions of PDDL `text` (`;` comments), tokens lower-cased.
-
-    PDDLSyntaxError names `source` and the line of an unbalanced parenthesis or of a token that
-    is not a PDDL name, keyword (`:name`), variable (`?name`) or number.
-    """
-    stack: list[list] = [[]]
-    opened: list[int] = []
-    misplaced = ""  # where a section first opened inside another one (`section_hint`)
-    for lineno, line in enumerate(text.splitlines(), start=1):
-        for raw in _TOKEN.findall(line.split(";", 1)[0]):
-            if raw == "(":
-                stack.append([])
-                opened.append(lineno)
-            elif raw == ")":
-                if len(stack) == 1:
-                    raise PDDLSyntaxError(f"{source}: line {lineno}: unexpected ')'")
-                done = stack.pop()
-                opened.pop()
-                stack[-1].append(done)
-            else:
-                token = raw.lower()
-                _check_token(token, raw, lineno, source)
-                misplaced = misplaced or section_hint(stack, token, lineno)
-                stack[-1].append(Token(token, lineno))
-    if len(stack) > 1:
-        raise PDDLSyntaxError(f"{source}: line {opened[-1]}: '(' is never closed{misplaced}")
-    return stack[0]
-
-
-def line_of(expr: SExpr) -> int:
-    """The line of the first token in `expr` (0 if it holds none)."""
-    if isinstance(expr, Token):
-        return expr.line
-    for sub in expr:
-        line = line_of(sub)
-        if line:
-            return line
-    return 0
-
-
-def show(expr: SExpr) -> str:
-    """`expr` written back as PDDL text."""
-    return str(expr) if isinstance(expr, str) else "(" + " ".join(show(e) for e in expr) + ")"
 
 
 def listing(kind: str, names) -> str:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from goalscene.domain.errors import PDDLSyntaxError, SceneFormatError, UnknownObjectError
-from goalscene.domain.scenefile import Fact, load_goal_scene, parse_sexpr
+from goalscene.domain.scenefile import Fact, load_goal_scene, read_sexprs
 from goalscene.domain.types import ObjectRole
 from goalscene.problems import PROBLEMS_DIR, shipped_scenes
 
@@ -157,11 +157,14 @@ def test_unknown_object_in_goal(tmp_path):
 
 
 def test_sexpr_reader_reports_unbalanced_parentheses():
-    assert parse_sexpr("(a (b c) ; comment )\n d)") == [["a", ["b", "c"], "d"]]
+    top = read_sexprs("(a (B c) ; comment )\n d)")
+    assert top == [["a", ["b", "c"], "d"]] and [top[0][0].line, top[0][2].line] == [1, 2]
     with pytest.raises(PDDLSyntaxError, match="line 1: .* never closed"):
-        parse_sexpr("(a\n (b c)", "x.pddl")
+        read_sexprs("(a\n (b c)", "x.pddl")
     with pytest.raises(PDDLSyntaxError, match="unexpected"):
-        parse_sexpr("(a))", "x.pddl")
+        read_sexprs("(a))", "x.pddl")
+    with pytest.raises(PDDLSyntaxError, match=r"x.pddl: PDDL names .*'b\.c' on line 2"):
+        read_sexprs("(a\n (b.c))", "x.pddl")
 
 
 _OPEN_INIT = """(define (problem p) (:domain tabletop)
@@ -172,17 +175,20 @@ _OPEN_INIT = """(define (problem p) (:domain tabletop)
 """
 
 
-def test_an_unclosed_section_is_placed_by_the_next_section_keyword():
-    """Both PDDL readers (the goal-scene loader's and the planner front end's) point at the line
+def test_an_unclosed_section_is_placed_by_the_next_section_keyword(tmp_path):
+    """The PDDL reader (the goal-scene loader's and the planner front end's) points at the line
     before which a ')' is missing, not only at (define ...), the list left open at the end."""
-    from goalscene.planner.pddl import read_sexprs
+    from goalscene.planner.planning import load_task
 
     hint = r"line 1: '\(' is never closed; a '\)' is likely missing before line 5, where \(:goal opens inside \(:init$"
-    for read in (parse_sexpr, read_sexprs):
+    with pytest.raises(PDDLSyntaxError, match=hint):
+        read_sexprs(_OPEN_INIT, "p.pddl")
+    with pytest.raises(PDDLSyntaxError, match=r"never closed$"):  # no section after the slip: no hint
+        read_sexprs(_OPEN_INIT.replace("(:goal (on a table))", ""), "p.pddl")
+    (tmp_path / "p.pddl").write_text(_OPEN_INIT)
+    for read in (load_goal_scene, load_task):  # both stages read with it
         with pytest.raises(PDDLSyntaxError, match=hint):
-            read(_OPEN_INIT, "p.pddl")
-        with pytest.raises(PDDLSyntaxError, match=r"never closed$"):  # no section after the slip: no hint
-            read(_OPEN_INIT.replace("(:goal (on a table))", ""), "p.pddl")
+            read(tmp_path / "p.pddl")
 
 
 @pytest.mark.parametrize("scene", ["container", "rearrange10"])
