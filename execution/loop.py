@@ -4,7 +4,7 @@ perceive, ground again — replanning until the goal scene holds.
 `Loop.run` drives one goal scene on one `RobotBackend`:
 
 1. the goal scene's reach is checked (`check_reach`): an object or slot beyond the arm is an error,
-   as is a table or container that reaches into the robot's body (`check_body_clear`),
+   as is a table or container that the robot stands inside (`check_body_clear`),
    as is a goal slot that needs a box or cylinder on another face (`placement.check_orientations`);
 2. from the observe pose (torso up, arm out of the camera's view) the head looks at the centre of
    the objects' extent, the depth frame is perceived (a `PoseEstimator` plugin), the belief
@@ -39,7 +39,7 @@ import numpy as np
 from goalscene.domain.errors import ExecutionError, GoalsceneError, MotionError, PerceptionError, UnsolvableGoalError
 from goalscene.domain.scenefile import Fact, GoalScene
 from goalscene.domain.types import Action, ObjectRole, Plan, Pose, Scene, SceneEstimate, SceneObject
-from goalscene.execution.backend import HOLDING_MIN_OPENING, RobotBackend
+from goalscene.execution.backend import GRIPPER_OPEN, HOLDING_MIN_OPENING, RobotBackend
 from goalscene.execution.fetch import READY
 from goalscene.execution.records import Grounded, LoopSettings, RunResult, RunStatus, StepRecord, progress_line
 from goalscene.execution.refine import PICKS, Held, Refinement, Refiner, Segment
@@ -249,19 +249,20 @@ class Loop:
         elif segment.gripper == "close":
             return self.backend.close_gripper()
         elif segment.gripper == "open":
-            self.backend.open_gripper()
+            self.backend.open_gripper(GRIPPER_OPEN if segment.opening is None else segment.opening)
         return True
 
     def back_out(self, approach: Segment, belief: Scene) -> None:
-        """Open and retrace `approach` back to its pre-grasp (after a grasp that closed on nothing)."""
+        """Open to `approach`'s opening and retrace it back to its pre-grasp (after a grasp that
+        closed on nothing)."""
         from goalscene.execution.timing import time_parameterize
 
-        self.backend.open_gripper()
+        self.backend.open_gripper(GRIPPER_OPEN if approach.opening is None else approach.opening)
         assert approach.trajectory is not None
         fetch = self.backend.fetch
         path = approach.trajectory.positions[::-1]
-        back = Segment("back-out", time_parameterize(path, fetch.joint_names, fetch.velocity, fetch.acceleration))
-        back = Segment(back.name, back.trajectory, touching=approach.touching)
+        timed = time_parameterize(path, fetch.joint_names, fetch.velocity, fetch.acceleration)
+        back = Segment("back-out", timed, touching=approach.touching, opening=approach.opening)
         self.send(back, belief)
 
     def to_observe_pose(self, world: Scene) -> None:
@@ -306,7 +307,7 @@ class Loop:
                     ok = False
                     break
             if ok and ref.held_after is not None and self.backend.joint_state().gripper <= HOLDING_MIN_OPENING:
-                self.backend.open_gripper()  # it closed on the object but lifted nothing: it stayed behind
+                self.backend.open_gripper(ref.held_after.opening)  # it closed on the object but lifted nothing
                 ok = False
             if ok:
                 self.held = ref.held_after
@@ -364,7 +365,7 @@ class Loop:
         from goalscene.execution.placement import check_orientations
         from goalscene.execution.reach import check_body_clear, check_reach
 
-        check_body_clear(self.goal_scene, self.backend.T_world_base)
+        check_body_clear(self.goal_scene, self.backend.T_world_base, (self.backend.joint_state().arm, OBSERVE))
         check_reach(self.goal_scene, self.backend.T_world_base)
         check_orientations(self.goal_scene)
         self.to_observe_pose(self.goal_scene.initial)  # the first view too: torso up, arm out of view
@@ -397,15 +398,14 @@ class Loop:
                     raise exc.error from None
                 self.set_aside[slot] = str(exc)
                 step -= 1
-                why = (
-                    f"{action} does not refine"
-                    if action.name in SLOT_PLACES
-                    else f"no grasp {action} finds refines {queue[0]}"
-                )
+                if action.name in SLOT_PLACES:
+                    why = f"{action} does not refine"
+                else:
+                    why = f"no grasp of {action.args[1]} that {action} finds lets {queue[0]} release it"
                 try:
                     queue = self._replan(state, g, step, f"{why}; slot {slot} set aside")
                 except UnsolvableGoalError:
-                    raise MotionError(f"{exc}; and no plan reaches the goal without slot {slot}") from None
+                    raise MotionError(f"{why}, and no plan reaches the goal without slot {slot}: {exc}") from None
                 continue
             if self.after_action is not None:
                 self.after_action(step)

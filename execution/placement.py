@@ -30,12 +30,14 @@ SUPPORT_GAP = 0.04
 @dataclass(frozen=True, eq=False)
 class Held:
     """An object in the gripper: its name, shape and `T_gripper_object`; `R_world_picked` (3, 3),
-    its orientation where it was picked (the face it rested on), if known."""
+    its orientation where it was picked (the face it rested on), if known; `opening` [m], the
+    fingers' opening it was grasped from (the widest the release opens them)."""
 
     name: str
     geometry: Geometry
     T_gripper_object: Pose
     R_world_picked: np.ndarray | None = None
+    opening: float = 0.1
 
 
 def rot_z(a: float) -> np.ndarray:
@@ -216,15 +218,16 @@ def fcl_objects(scene: Scene) -> list:
     return out
 
 
-def gripper_free(T_world_gripper: Pose, obstacles: list, standoff: float) -> bool:
-    """Whether the fully open gripper (palm and pads, `grasping.gripper`) at `T_world_gripper`, swept
-    back along its approach by `standoff` [m], is clear of `obstacles` (`fcl_objects`)."""
+def gripper_free(T_world_gripper: Pose, obstacles: list, standoff: float, opening: float = 0.1) -> bool:
+    """Whether the gripper (palm and pads, `grasping.gripper`) open to `opening` [m] (default fully)
+    at `T_world_gripper`, swept back along its approach by `standoff` [m], is clear of `obstacles`
+    (`fcl_objects`)."""
     import fcl
 
     from goalscene.grasping.gripper import swept_boxes
 
     request, result = fcl.CollisionRequest(), fcl.CollisionResult()
-    for b in swept_boxes(0.1, standoff):
+    for b in swept_boxes(opening, standoff):
         T = T_world_gripper.matrix @ b.T_gripper_box
         box = fcl.CollisionObject(fcl.Box(*(2 * b.half)), fcl.Transform(T[:3, :3], T[:3, 3]))
         for o in obstacles:

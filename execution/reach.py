@@ -15,18 +15,12 @@ import numpy as np
 
 from goalscene.domain.errors import MotionError
 from goalscene.domain.scenefile import GoalScene
-from goalscene.domain.shapes import geometry_mesh
-from goalscene.domain.types import ObjectRole, Pose, SceneObject, ShapeKind
+from goalscene.domain.types import ObjectRole, Pose, Scene
 from goalscene.execution.kinematics import Kinematics
-from goalscene.execution.placement import vertical_extent
 
 MAX_REACH = 1.15  # [m] horizontal distance from the shoulder's axis beyond which nothing is in reach
 SHOULDER_XY = np.array([0.03, 0.0])  # [m] the shoulder pan axis in the base frame
 GRIP_HEIGHT = 0.05  # [m] a slot is reached at this height above its origin
-# [m] how far every table or container must stay from the base's axis: the base is 0.288 m in
-# radius, and the shoulder sweeps out to 0.21 m at a table's height with the torso down
-BODY_CLEARANCE = 0.30
-FLOOR = 0.01  # [m] a static part whose top is this low is the floor the robot stands on, not in its way
 PITCHES = (math.pi / 2, math.pi / 4, 0.0)  # [rad] approach directions below the horizontal
 
 
@@ -69,35 +63,25 @@ def required_places(goal_scene: GoalScene) -> dict[str, np.ndarray]:
     return out
 
 
-def clearance(obj: SceneObject, T_base_world: Pose) -> float:
-    """The horizontal distance [m] from the base's axis to `obj`'s footprint (0 where it lies over
-    the axis): exact for a level box, a mesh's bounding rectangle in the base frame otherwise."""
-    T = T_base_world @ obj.T_world_object
-    if obj.geometry.kind in (ShapeKind.BOX, ShapeKind.OPEN_BOX) and abs(T.rotation[2, 2]) > 1 - 1e-6:
-        axis = T.inverse().translation[:2]  # the base's axis in the box's frame
-        half = np.asarray(obj.geometry.size[:2], dtype=float) / 2
-        return float(np.hypot(*np.maximum(np.abs(axis) - half, 0.0)))
-    v = T.apply(geometry_mesh(obj.geometry).vertices)[:, :2]
-    return float(np.hypot(*np.maximum(np.maximum(v.min(axis=0), -v.max(axis=0)), 0.0)))
+def check_body_clear(goal_scene: GoalScene, T_world_base: Pose, configurations: tuple[np.ndarray, ...]) -> None:
+    """MotionError naming every table or container that the robot, standing at `T_world_base`,
+    reaches into at one of its arm `configurations` (8,) (where it starts, where it observes from):
+    a static part that reaches into the robot's body leaves no motion of the arm free of it."""
+    from goalscene.execution.collision import CollisionChecker
+    from goalscene.execution.containers import container_parts
 
-
-def check_body_clear(goal_scene: GoalScene, T_world_base: Pose) -> None:
-    """MotionError naming every table or container (a static part above the floor) that reaches
-    within `BODY_CLEARANCE` of the base's axis, into the robot's body: no motion of the arm would
-    then be free of it."""
-    T_base_world = T_world_base.inverse()
-    near = []
-    for o in goal_scene.initial.objects:
-        if o.role is ObjectRole.MOVABLE:
-            continue
-        top = o.T_world_object.translation[2] + vertical_extent(o.geometry, o.T_world_object.rotation)[1]
-        d = clearance(o, T_base_world)
-        if top > FLOOR and d < BODY_CLEARANCE:
-            near.append(f"{o.name} reaches to {d:.2f} m")
-    if near:
+    static = [p for o in goal_scene.initial.objects if o.role is not ObjectRole.MOVABLE for p in container_parts(o)]
+    checker = CollisionChecker(scene=Scene(tuple(static)), T_world_base=T_world_base)
+    hits: dict[str, str] = {}
+    for q in configurations:
+        for link, part in checker.colliding_pairs(q):
+            if part in checker.object_names:  # a scene part, not the robot's own link
+                hits.setdefault(part.split("/")[0], link)
+    if hits:
+        where = ", ".join(f"{name} (its {link})" for name, link in hits.items())
         raise MotionError(
-            f"{goal_scene.name}: into the robot's body: {', '.join(near)} from the base's axis "
-            f"(at least {BODY_CLEARANCE:.2f} m: the base is 0.29 m in radius)"
+            f"{goal_scene.name}: the robot stands inside {where}: move the part away from the robot's base "
+            f"(a support-plane scene's movables are set 0.70 m before it)"
         )
 
 

@@ -56,6 +56,11 @@ __all__ = ["PICKS", "PLACES", "GraspSource", "Held", "Refinement", "Refiner", "S
 PICKS = ("pick", "unstack", "take-out")
 PLACES = ("place", "stack", "put-in")
 STANDOFF = 0.10  # [m] pre-grasp distance back along the approach
+# [m] the gap either side of a grasped object that the pre-shaped fingers leave on the way in: room
+# for the belief's error, not the gripper's full 0.10 m opening; and the gap they open to when they
+# let go of it (it is where they put it), which is also their opening while they carry it
+APPROACH_CLEARANCE = 0.01
+RELEASE_CLEARANCE = 0.005
 FINGER_LINKS = ("r_gripper_finger_link", "l_gripper_finger_link")  # the links that may touch what they grasp
 
 # the GPS ranking of an object's grasp candidates, best first: (object name, belief Scene in the
@@ -70,7 +75,9 @@ class Segment:
     `held` is what the gripper holds during it; `touching` the scene objects the robot (and what
     it holds) may touch during it (the object being grasped, the support of the object lifted);
     `world`, where the action has changed the belief by then (an object released), the belief it
-    was planned in."""
+    was planned in; `opening` [m], the fingers' opening it was planned with (an 'open' step opens
+    them to it: a grasp's pre-shape, a release no wider than the grasp's; None: `held`'s
+    pre-shape while it is held, else fully open)."""
 
     name: str
     trajectory: JointTrajectory | None = None
@@ -78,6 +85,7 @@ class Segment:
     held: Held | None = None
     touching: tuple[str, ...] = ()
     world: Scene | None = None
+    opening: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -117,18 +125,25 @@ class Refiner:
         self.T_base_world = self.T_world_base.inverse()
         self.max_candidates = max_candidates
         self.feasibility = FeasibilityParams(standoff=STANDOFF)
-        # the loop approaches with the gripper fully open (open_gripper()), so feasibility is judged so:
-        # a clearance that makes every candidate's approach opening the full one
-        self.gripper = GripperSpec(clearance=0.5 * GRIPPER_OPEN)
+        # the loop pre-shapes the gripper for each grasp (its width, APPROACH_CLEARANCE either side)
+        # and releases no wider: a tight bin leaves room for the fingers, not for their full opening
+        self.gripper = GripperSpec(clearance=APPROACH_CLEARANCE)
 
     # --- the collision world ---------------------------------------------------------------------
 
-    def planner(self, belief: Scene, held: Held | None = None, touching: Sequence[str] = ()) -> MotionPlanner:
-        """A motion planner over `belief` (containers as floor and walls) with `held` attached and the
-        fingers (and `held`) allowed to touch the objects `touching` (and their parts); the palm never.
-        Its OMPL searches draw their seeds from the refiner's `rng`."""
+    def planner(
+        self, belief: Scene, held: Held | None = None, touching: Sequence[str] = (), opening: float | None = None
+    ) -> MotionPlanner:
+        """A motion planner over `belief` (containers as floor and walls) with `held` attached, the
+        fingers at `opening` [m] (default: `held`'s pre-shape, no wider than they are around it, or
+        fully open), and the fingers (and `held`) allowed to touch the objects `touching` (and their
+        parts); the palm never. Its OMPL searches draw their seeds from the refiner's `rng`."""
+        if opening is None:
+            opening = held.opening if held is not None else GRIPPER_OPEN
         objects = [p for o in belief.objects if held is None or o.name != held.name for p in container_parts(o)]
         checker = CollisionChecker(scene=Scene(tuple(objects)), T_world_base=self.T_world_base)
+        if opening != GRIPPER_OPEN:
+            checker.set_rest(checker.fetch.configuration(gripper_opening=opening))
         if held is not None:
             checker.attach(held.name, held.geometry, held.T_gripper_object)
         for name in touching:
@@ -145,7 +160,7 @@ class Refiner:
         (MotionError when it fails; a gripper step passes)."""
         if segment.trajectory is not None:
             world = segment.world if segment.world is not None else belief
-            self.planner(world, segment.held, segment.touching).validate(segment.trajectory.positions)
+            self.planner(world, segment.held, segment.touching, segment.opening).validate(segment.trajectory.positions)
 
     # --- actions -----------------------------------------------------------------------------------
 
@@ -214,7 +229,9 @@ class Refiner:
             rejected += [f"rank {r.rank}: {r.reason}" for r in chosen.rejected]
             done |= {r.rank for r in chosen.rejected} | {chosen.rank}
             try:
-                segments, held = self._pick_with(chosen.grasp, chosen.q_pregrasp, chosen.approach_path, obj, belief, q)
+                segments, held = self._pick_with(
+                    chosen.grasp, chosen.q_pregrasp, chosen.approach_path, obj, belief, q, chosen.opening
+                )
             except GoalsceneError as exc:
                 rejected.append(f"rank {chosen.rank}: {exc}")
                 continue
@@ -250,7 +267,8 @@ class Refiner:
 
         def why(k: int) -> str:
             G = Pose(ranking.T_object_gripper[k])
-            free = [i for i, r in enumerate(rests) if gripper_free(r @ G, others, STANDOFF)]
+            opening = _release(float(ranking.widths[k]))
+            free = [i for i, r in enumerate(rests) if gripper_free(r @ G, others, STANDOFF, opening)]
             if not free:
                 return f"the open gripper collides where {next_action} puts it"
             ends = [(self.T_base_world @ rests[i] @ G, lower[i]) for i in free]
@@ -258,7 +276,7 @@ class Refiner:
                 self._ik_exists(kin, T) and self._ik_exists(kin, _raised(T, dz, self.T_world_base)) for T, dz in ends
             ):
                 return f"no IK solution where {next_action} puts it"
-            held = Held(obj.name, obj.geometry, G.inverse(), obj.T_world_object.rotation)
+            held = Held(obj.name, obj.geometry, G.inverse(), obj.T_world_object.rotation, opening)
             try:
                 self._placement(next_action, belief, held, ik_only=True)
             except MotionError as exc:
@@ -280,15 +298,24 @@ class Refiner:
             return False
 
     def _pick_with(
-        self, grasp: Grasp, q_pre: np.ndarray, approach: np.ndarray, obj, belief: Scene, q: np.ndarray
+        self,
+        grasp: Grasp,
+        q_pre: np.ndarray,
+        approach: np.ndarray,
+        obj,
+        belief: Scene,
+        q: np.ndarray,
+        opening: float = GRIPPER_OPEN,
     ) -> tuple[tuple[Segment, ...], Held]:
-        """The segments of picking `obj` with `grasp` from `q`: the motion to the feasible pre-grasp
-        `q_pre` (8,), the straight `approach` (N, 8) to the grasp (re-checked with the gripper fully
-        open: nothing, the target included, may touch it on the way in), close, lift (MotionError
-        when one fails)."""
+        """The segments of picking `obj` with `grasp` from `q`: the fingers pre-shaped to `opening`
+        [m], the motion to the feasible pre-grasp `q_pre` (8,), the straight `approach` (N, 8) to the
+        grasp (re-checked with the fingers so: nothing, the target included, may touch them on the
+        way in), close, lift (MotionError when one fails)."""
         T_wg = obj.T_world_object @ grasp.T_object_gripper
-        held = Held(obj.name, obj.geometry, grasp.T_object_gripper.inverse(), obj.T_world_object.rotation)
-        free = self.planner(belief)
+        held = Held(
+            obj.name, obj.geometry, grasp.T_object_gripper.inverse(), obj.T_world_object.rotation, _release(grasp.width)
+        )
+        free = self.planner(belief, opening=opening)
         transit = free.plan(q, q_pre, time_limit=self.time_limit)
         free.validate(approach)
         approach_path = self._timed(approach)
@@ -297,8 +324,9 @@ class Refiner:
         lift = lift_height(obj.name, belief, obj.T_world_object)
         lift_path = carry.cartesian_path(approach[-1], self.T_base_world @ translate(T_wg, [0.0, 0.0, lift]))
         segments = (
-            Segment("transit", transit),
-            Segment("approach", approach_path),
+            Segment("pre-shape", gripper="open", opening=opening),
+            Segment("transit", transit, opening=opening),
+            Segment("approach", approach_path, opening=opening),
             Segment("close", gripper="close", touching=(obj.name,)),
             Segment("lift", lift_path, held=held, touching=(obj.name, *support)),
         )
@@ -365,22 +393,25 @@ class Refiner:
                 lower_path = lowering.plan(q_pre, q_place, time_limit=self.time_limit)
         transfer = carry.plan(q, q_pre, time_limit=self.time_limit)
         released = with_pose(belief, held, T_obj)
-        retreat = self._retreat(released, held.name, lower_path.positions[-1], T_wg)
+        retreat = self._retreat(released, held.name, lower_path.positions[-1], T_wg, held.opening)
         return (
             Segment("transfer", transfer, held=held),
             Segment("lower", lower_path, held=held, touching=(target,)),
-            Segment("open", gripper="open", touching=(held.name,)),
-            Segment("retreat", retreat, touching=(held.name,), world=released),
+            Segment("open", gripper="open", touching=(held.name,), opening=held.opening),
+            Segment("retreat", retreat, touching=(held.name,), world=released, opening=held.opening),
         )
 
     def _timed(self, path: np.ndarray) -> JointTrajectory:
         fetch = self.planner(Scene(())).fetch
         return time_parameterize(np.asarray(path), fetch.joint_names, fetch.velocity, fetch.acceleration)
 
-    def _retreat(self, world: Scene, released: str, q: np.ndarray, T_wg: Pose) -> JointTrajectory:
-        """The straight retreat from a released object: back along the approach, else straight up,
-        else back and up (the first that is free); else a joint-space move up."""
-        away = self.planner(world, touching=(released,))
+    def _retreat(
+        self, world: Scene, released: str, q: np.ndarray, T_wg: Pose, opening: float = GRIPPER_OPEN
+    ) -> JointTrajectory:
+        """The straight retreat from a released object, the fingers at `opening` [m]: back along the
+        approach, else straight up, else back and up (the first that is free); else a joint-space
+        move up."""
+        away = self.planner(world, touching=(released,), opening=opening)
         back = -T_wg.rotation[:, 0]
         up = np.array([0.0, 0.0, 1.0])
         last: MotionError | None = None
@@ -397,6 +428,12 @@ class Refiner:
         except MotionError:
             assert last is not None
             raise last from None
+
+
+def _release(width: float) -> float:
+    """The fingers' opening [m] when they let go of (and while they carry) an object grasped across
+    `width` [m]."""
+    return min(width + 2 * RELEASE_CLEARANCE, GRIPPER_OPEN)
 
 
 def _raised(T_base_gripper: Pose, dz: float, T_world_base: Pose) -> Pose:

@@ -131,6 +131,8 @@ class RunFolder:
         segments = []
         for k, seg in enumerate(ref.segments):
             entry = {"name": seg.name, "gripper": seg.gripper}
+            if seg.gripper == "open":  # how wide [m]: a grasp's pre-shape or a release
+                entry["opening"] = 0.1 if seg.opening is None else seg.opening
             if seg.trajectory is not None:
                 path = a / f"{k:02d}-{seg.name}.json"
                 path.write_text(json.dumps(seg.trajectory.to_ros(), indent=1))

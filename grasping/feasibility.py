@@ -324,7 +324,11 @@ def _failure_message(target: str, rejected: list[Rejection], n: int, skipped: in
     if not rejected:
         return f"object {target!r} has no grasp candidate"
     (common, count), *_ = Counter(r.summary for r in rejected).most_common(1)
+    # the candidates the arm could reach failed for another reason: the one to fix
+    rest = ""
+    for reason, k in Counter(r.summary for r in rejected if r.kind != "reach").most_common(1):
+        rest = f"; of those in reach, most often {reason} ({k})" if reason != common else ""
     return (
         f"no feasible grasp for object {target!r}: {len(rejected)} of its {n} candidates tried{left_out}, "
-        f"most often {common} ({count})"
+        f"most often {common} ({count}){rest}"
     )

@@ -72,7 +72,9 @@ def test_a_goal_that_needs_the_set_aside_slot_is_the_motion_error(monkeypatch, t
     _refuse_first_slot(monkeypatch, "_place")
     result = run_spec(_swap(("q1", "q2")), tmp_path)
     assert result.status is RunStatus.FAILED and result.exit_code == MotionError.exit_code, result.reason
-    assert "no plan reaches the goal without slot q2" in result.reason
+    assert result.reason.startswith(
+        "(place fetch b table q2) does not refine, and no plan reaches the goal without slot q2: "
+    )
 
 
 _PROBLEM = """; a comment (free q1) that stays out of the written text

@@ -76,25 +76,27 @@ def test_a_stack_rests_on_the_targets_top_whatever_face_each_rests_on(rpy):
     assert support_of("c", Scene((target, placed))) == ("t",)
 
 
-def test_a_table_that_reaches_into_the_robots_body_is_an_error_before_any_action(tmp_path):
+def test_a_table_the_robot_stands_inside_is_an_error_before_any_action(tmp_path):
     from helpers import write_spec
 
     from goalscene.domain.errors import MotionError
     from goalscene.domain.scenefile import load_goal_scene
-    from goalscene.execution.reach import BODY_CLEARANCE, check_body_clear
+    from goalscene.execution.fetch import TUCK
+    from goalscene.execution.loop import OBSERVE
+    from goalscene.execution.reach import check_body_clear
     from goalscene.execution.run import run_scene
     from goalscene.problems.loop_scenes import ROW, Spec
 
     slots = {k: ROW[k] for k in ("q1", "q2")}
     spec = Spec("near", "a table under the robot", {"a": ("block", "q1")}, slots, ["(pose a q2)"])
     problem = write_spec(spec, tmp_path)
-    check_body_clear(load_goal_scene(problem), Pose.identity())  # the loop scenes' table: 0.45 m away
+    check_body_clear(load_goal_scene(problem), Pose.identity(), (TUCK, OBSERVE))  # its table's edge: 0.45 m out
     sidecar = tmp_path / "near.scene.toml"
     text = sidecar.read_text()
-    assert "xyz = [0.8500, 0.0000, 0.7250]" in text  # the table's centre, 0.8 m deep: its edge at 0.45 m
-    sidecar.write_text(text.replace("xyz = [0.8500, 0.0000, 0.7250]", "xyz = [0.6200, 0.0000, 0.7250]"))
-    with pytest.raises(MotionError, match=r"near: into the robot's body: table reaches to 0\.22 m"):
-        check_body_clear(load_goal_scene(problem), Pose.identity())
+    assert "xyz = [0.8500, 0.0000, 0.7250]" in text  # the table's centre, 0.8 m deep
+    sidecar.write_text(text.replace("xyz = [0.8500, 0.0000, 0.7250]", "xyz = [0.4500, 0.0000, 0.7250]"))
+    with pytest.raises(MotionError, match=r"near: the robot stands inside table \(its \w+_link\)"):
+        check_body_clear(load_goal_scene(problem), Pose.identity(), (TUCK, OBSERVE))
     result = run_scene(problem, estimator="ground-truth")
     assert result.exit_code == MotionError.exit_code and not result.steps, result.reason
-    assert f"at least {BODY_CLEARANCE:.2f} m" in result.reason
+    assert "the robot stands inside table" in result.reason

@@ -9,7 +9,7 @@ from goalscene.domain.errors import GraspError
 from goalscene.domain.scenefile import load_goal_scene
 from goalscene.domain.types import Action, Geometry, ObjectRole, Pose, Scene, SceneObject
 from goalscene.execution.fetch import READY
-from goalscene.execution.refine import Refiner
+from goalscene.execution.refine import APPROACH_CLEARANCE, Refiner
 from goalscene.execution.run import gps_grasps
 from goalscene.grasping import first_feasible, rank_grasps, world_checker
 from goalscene.problems.loop_scenes import ROW, TOP, Spec
@@ -46,6 +46,24 @@ def test_first_feasible_skips_ranks_and_asks_the_callers_check():
         first_feasible(ranking, checker, np.random.default_rng(0), check=lambda k: "not where it goes next")
 
 
+def test_a_grasp_failure_names_what_stopped_the_candidates_in_reach():
+    """Out of reach is the commonest reason wherever most candidates come from beyond the object;
+    the message then also names what stopped the rest (the reason a user can act on)."""
+    from goalscene.grasping.feasibility import Rejection, _failure_message
+
+    rejected = [Rejection(k, "reach", "the wrist cannot get there") for k in range(5)]
+    rejected += [Rejection(5 + k, "check", "the open gripper collides where (put-in ...) puts it") for k in range(3)]
+    rejected.append(Rejection(9, "collision", "the gripper's approach hits bin/wall+x", "bin/wall+x"))
+    message = _failure_message("b3", rejected, 12)
+    assert message == (
+        "no feasible grasp for object 'b3': 9 of its 12 candidates tried, most often out of the arm's reach (5); "
+        "of those in reach, most often the open gripper collides where (put-in ...) puts it (3)"
+    )
+    assert _failure_message("b3", rejected[4:], 12).endswith(
+        "most often the open gripper collides where (put-in ...) puts it (3)"
+    )
+
+
 @pytest.fixture(scope="module")
 def far_slot(tmp_path_factory):
     """Block a at q1 goes to slot `far` at x = 0.86 m, beyond where a top-down grasp can put it."""
@@ -64,7 +82,8 @@ def test_a_pick_takes_the_grasp_that_the_next_placement_allows(far_slot):
     picked = refiner.refine(PICK, far_slot.initial, READY[0], next_action=PLACE)
     assert picked.grasp_rank > alone.grasp_rank
     assert any(f"where {PLACE} puts it" in r for r in picked.rejected)
-    assert [s.name for s in picked.segments] == ["transit", "approach", "close", "lift"]
+    assert [s.name for s in picked.segments] == ["pre-shape", "transit", "approach", "close", "lift"]
+    assert picked.segments[0].opening == pytest.approx(picked.grasp.width + 2 * APPROACH_CLEARANCE)
     q = picked.segments[-1].trajectory.positions[-1]
     placed = refiner.refine(PLACE, far_slot.initial, q, held=picked.held_after)
     assert [s.name for s in placed.segments] == ["transfer", "lower", "open", "retreat"]

@@ -143,10 +143,11 @@ class SimFetch(RobotBackend):
             self._mj.mj_forward(self.model, self.data)
             return JointState(s.arm, (command.pan, command.tilt), s.gripper)
         if isinstance(command, MoveGripper):
-            self._closed = command.opening < s.gripper
-            if not self._closed:
+            if command.opening >= s.gripper:
+                self._closed = False
                 return JointState(s.arm, s.head, self._open(command.opening))
-            return JointState(s.arm, s.head, self._close())
+            self._closed = command.opening <= 0.0  # narrower but open (a pre-shape) is not closed
+            return JointState(s.arm, s.head, self._close(command.opening))
         raise TypeError(f"unknown command {command!r}")
 
     def _capture(self) -> np.ndarray:
@@ -228,20 +229,21 @@ class SimFetch(RobotBackend):
                     left.add(int(other))
         return right, left
 
-    def _close(self) -> float:
-        """Move each finger in until its pad touches something or it is closed; hold the movable that
-        both pads touch, if any. The opening reached [m]."""
+    def _close(self, opening: float = 0.0) -> float:
+        """Move each finger in until its pad touches something or the fingers are at `opening` [m]
+        (0: closed); hold the movable that both pads touch, if any. The opening reached [m]."""
         mj, d, i = self._mj, self.data, self.index
         q = self._fingers.copy()
-        moving = np.ones(2, dtype=bool)
+        stop = 0.5 * max(0.0, opening)
+        moving = q > stop
         touched: tuple[set[int], set[int]] = (set(), set())
         while np.any(moving):
-            q[moving] = np.maximum(q[moving] - FINGER_STEP, 0.0)
+            q[moving] = np.maximum(q[moving] - FINGER_STEP, stop)
             d.qpos[i.finger_qpos] = q
             mj.mj_forward(self.model, d)
             touched = self._finger_contacts()
             for f in range(2):
-                if moving[f] and (touched[f] or q[f] <= 0.0):
+                if moving[f] and (touched[f] or q[f] <= stop):
                     moving[f] = False
         self._fingers = q
         opening = float(q.sum())
