@@ -49,17 +49,17 @@ from goalscene.execution.placement import (
 )
 from goalscene.execution.timing import time_parameterize
 from goalscene.grasping.feasibility import FeasibilityParams, first_feasible, within_reach
-from goalscene.grasping.gripper import GripperSpec
+from goalscene.grasping.gripper import PRESHAPE_CLEARANCE, GripperSpec
 from goalscene.grasping.ranking import GraspRanking
 
 __all__ = ["PICKS", "PLACES", "GraspSource", "Held", "Refinement", "Refiner", "Segment"]
 PICKS = ("pick", "unstack", "take-out")
 PLACES = ("place", "stack", "put-in")
 STANDOFF = 0.10  # [m] pre-grasp distance back along the approach
-# [m] the gap either side of a grasped object that the pre-shaped fingers leave on the way in: room
-# for the belief's error, not the gripper's full 0.10 m opening; and the gap they open to when they
-# let go of it (it is where they put it), which is also their opening while they carry it
-APPROACH_CLEARANCE = 0.01
+# [m] the gap either side of a grasped object that the pre-shaped fingers leave on the way in
+# (`grasping.gripper.PRESHAPE_CLEARANCE`); and the gap they open to when they let go of it (it is
+# where they put it), which is also their opening while they carry it
+APPROACH_CLEARANCE = PRESHAPE_CLEARANCE
 RELEASE_CLEARANCE = 0.005
 FINGER_LINKS = ("r_gripper_finger_link", "l_gripper_finger_link")  # the links that may touch what they grasp
 

@@ -214,6 +214,9 @@ def cmd_grasps(args) -> int:
     from goalscene.domain.scenefile import sidecar_path
     from goalscene.domain.types import Scene
     from goalscene.grasping import first_feasible, rank_grasps, world_checker
+    from goalscene.grasping.gripper import PRESHAPE_CLEARANCE, GripperSpec
+
+    preshaped = GripperSpec(clearance=PRESHAPE_CLEARANCE)  # the fingers as `run` opens them for a grasp
     from goalscene.grasping.figure import write_figure
     from goalscene.grasping.ranking import movable_names
     from goalscene.perception.frames import make_folder
@@ -256,7 +259,7 @@ def cmd_grasps(args) -> int:
         rankings.append(ranking)
         c, error = None, ""
         try:
-            c = first_feasible(ranking, checker, np.random.default_rng(args.seed))
+            c = first_feasible(ranking, checker, np.random.default_rng(args.seed), gripper=preshaped)
             chosen[name] = c
         except GraspError as exc:
             error = str(exc)

@@ -18,6 +18,10 @@ from goalscene.execution.fetch import FINGERS, GRIPPER_FRAME, load_fetch
 
 GRIPPER_LINKS = ("gripper_link", "r_gripper_finger_link", "l_gripper_finger_link")
 FINGER_LINKS = ("r_gripper_finger_link", "l_gripper_finger_link")
+# [m] the gap either side of an object that the fingers leave when they are pre-shaped for its
+# grasp (the plan-and-execute loop's approach, and `goalscene grasps`' feasibility with it): room
+# for the belief's error, not the gripper's full 0.10 m opening
+PRESHAPE_CLEARANCE = 0.01
 
 
 @dataclass(frozen=True)
