@@ -297,6 +297,11 @@ class Loop:
                     last=last,
                 )
             except MotionError as exc:
+                if failed:  # grasps held nothing before: the belief is in doubt, not the slot
+                    raise GraspsFailed(
+                        f"{action}: {len(failed)} grasps of {action.args[1]} held nothing and no other refines",
+                        len(failed),
+                    ) from exc
                 raise NotRefined(exc) from exc
             if self.out is not None:
                 self.out.write_refinement(step, ref, len(failed))
@@ -392,7 +397,7 @@ class Loop:
                 g = self.observe(step, g.belief, fresh=True)
                 queue = self._replan(state, g, step, f"{exc}; perceived afresh")
                 continue
-            except NotRefined as exc:  # nothing was sent: the world is as g has it
+            except NotRefined as exc:  # no grasp was tried: the world is as g has it
                 slot = self._slot_at_fault(action, queue[0] if queue else None, g, last)
                 if slot is None:
                     raise exc.error from None

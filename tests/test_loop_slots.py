@@ -149,3 +149,46 @@ def test_the_loop_plans_with_the_anytime_engine_by_default(tmp_path):
     aside = SimpleNamespace(goal_scene=grounded.goal_scene, set_aside=frozenset({"s5", "r3"}))
     plan = plan_step(aside, LoopSettings(), None)  # type: ignore[arg-type]
     assert not any({"s5", "r3"} & set(a.args) for a in plan.actions)
+
+
+def test_a_pick_that_runs_out_of_grasps_after_empty_closes_perceives_afresh(monkeypatch, tmp_path):
+    """Every grasp closes on air (8 cm short), and after the first no other candidate refines: the
+    belief is in doubt, not the next placement's slot, so the loop perceives afresh and replans
+    (here into its replanning limit) and sets no slot aside."""
+    import dataclasses
+
+    import numpy as np
+
+    from goalscene.domain.errors import ExecutionError
+    from goalscene.execution.loop import LoopSettings
+    from goalscene.execution.run import gps_grasps
+
+    short = np.eye(4)
+    short[0, 3] = -0.08
+    ranked = gps_grasps()
+
+    def short_grasps(name, belief, last):
+        r = ranked(name, belief, last)
+        return dataclasses.replace(
+            r, T_base_gripper=r.T_base_gripper @ short, T_object_gripper=r.T_object_gripper @ short
+        )
+
+    original = Refiner.refine
+
+    def one_candidate(self, action, belief, q, held=None, next_action=None, skip=frozenset(), last=False):
+        if skip:
+            raise MotionError(f"{action}: no other grasp, by the test")
+        return original(self, action, belief, q, held, next_action, skip, last)
+
+    monkeypatch.setattr(Refiner, "refine", one_candidate)
+    lines: list[str] = []
+    result = run_spec(
+        _swap(("q1", "q2", "q3", "q4")),
+        tmp_path,
+        grasps=short_grasps,
+        settings=LoopSettings(max_replans=0),
+        progress=lines.append,
+    )
+    assert result.exit_code == ExecutionError.exit_code, result.reason
+    assert "held nothing and no other refines; perceived afresh" in result.reason
+    assert not any("set aside" in line for line in lines), lines
