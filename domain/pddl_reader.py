@@ -36,6 +36,9 @@ class Token(str):
         token.line = line
         return token
 
+    def __getnewargs__(self) -> tuple[str, int]:  # type: ignore[override]  # so that copy and pickle keep the line
+        return str(self), self.line
+
 
 SExpr = Token | list  # a token, or a list of s-expressions
 

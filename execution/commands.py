@@ -12,6 +12,7 @@ RUN_ITERATIONS = 40
 
 
 DEMO_OUT = "runs/demo"  # the demo's run folder (make demo's)
+OTHER_ENGINES_TIMEOUT = 60.0  # [s] a plan's limit for an engine that is not anytime (plan's own default)
 
 
 def register(subparsers) -> None:
@@ -34,14 +35,22 @@ def register(subparsers) -> None:
 
 def _add_run_options(p, out_help: str) -> None:
     from goalscene.perception.commands import add_estimator_options, non_negative_int
-    from goalscene.planner.commands import ENGINE_NAMES
+    from goalscene.planner.commands import ENGINE_NAMES, timeout_seconds
     from goalscene.planner.engines import RUN_ENGINE, RUN_TIMEOUT
 
     add_estimator_options(p)
     p.add_argument(
         "--engine",
         default=RUN_ENGINE,
-        help=f"the task planner, one of {', '.join(ENGINE_NAMES)} (default {RUN_ENGINE}, {RUN_TIMEOUT:g} s a plan)",
+        help=f"the task planner, one of {', '.join(ENGINE_NAMES)} (default {RUN_ENGINE})",
+    )
+    p.add_argument(
+        "--plan-timeout",
+        type=timeout_seconds,
+        default=None,
+        metavar="SECONDS",
+        help=f"each plan's time limit (default {RUN_TIMEOUT:g} s for {RUN_ENGINE}, which returns its best plan "
+        f"by then, {OTHER_ENGINES_TIMEOUT:g} s for the others)",
     )
     p.add_argument("--backend", default="sim", help="the robot backend: sim (MuJoCo, the default)")
     p.add_argument("--out", default=None, metavar="DIR", help=out_help)
@@ -67,11 +76,12 @@ def cmd_run(args) -> int:
     from goalscene.execution.run import run_scene
     from goalscene.perception.commands import check_device, data_notes, estimator_from_args
     from goalscene.perception.frames import make_folder
-    from goalscene.planner.engines import get_engine
+    from goalscene.planner.engines import RUN_ENGINE, RUN_TIMEOUT, get_engine
     from goalscene.problems import resolve_problem
 
     check_device(args.device)
     get_engine(args.engine)  # an unknown engine too
+    plan_timeout = args.plan_timeout or (RUN_TIMEOUT if args.engine == RUN_ENGINE else OTHER_ENGINES_TIMEOUT)
     if args.estimator == "particle-filter":
         args.particles = args.particles or RUN_PARTICLES
         args.iterations = args.iterations or RUN_ITERATIONS
@@ -86,7 +96,7 @@ def cmd_run(args) -> int:
             estimator=estimator,
             backend=args.backend,
             out=out,
-            settings=LoopSettings(max_replans=args.max_replans, engine=args.engine),
+            settings=LoopSettings(max_replans=args.max_replans, engine=args.engine, plan_timeout=plan_timeout),
             progress=lambda line: print(line, flush=True),
         )
     print(

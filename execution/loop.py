@@ -399,18 +399,15 @@ class Loop:
                 continue
             except NotRefined as exc:  # no grasp was tried: the world is as g has it
                 slot = self._slot_at_fault(action, queue[0] if queue else None, g, last)
-                if slot is None:
+                if slot is None or state.replans >= self.settings.max_replans:  # no replan left: the motion error
                     raise exc.error from None
-                self.set_aside[slot] = str(exc)
-                step -= 1
                 if action.name in SLOT_PLACES:
                     why = f"{action} does not refine"
                 else:
                     why = f"no grasp of {action.args[1]} that {action} finds lets {queue[0]} release it"
-                try:
-                    queue = self._replan(state, g, step, f"{why}; slot {slot} set aside")
-                except UnsolvableGoalError:
-                    raise MotionError(f"{why}, and no plan reaches the goal without slot {slot}: {exc}") from None
+                self.set_aside[slot] = why
+                step -= 1
+                queue = self._replan(state, g, step, f"{why}; slot {slot} set aside")
                 continue
             if self.after_action is not None:
                 self.after_action(step)
@@ -472,7 +469,15 @@ class Loop:
             self.progress(f"      replanning ({why})")
         if self.set_aside:
             g = dataclasses.replace(g, set_aside=frozenset(self.set_aside))
-        plan = self.plan(g, self.settings, self.out.step_dir(step) if self.out is not None else None)
+        try:
+            plan = self.plan(g, self.settings, self.out.step_dir(step) if self.out is not None else None)
+        except UnsolvableGoalError:
+            if not self.set_aside:
+                raise
+            aside = "; ".join(f"{q}: {why}" for q, why in self.set_aside.items())
+            raise MotionError(
+                f"no plan reaches the goal without the slot{'s' * (len(self.set_aside) > 1)} set aside ({aside})"
+            ) from None
         state.plans.append(plan)
         if self.out is not None:
             self.out.write_plan(len(state.plans) - 1, plan)

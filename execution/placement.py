@@ -18,6 +18,7 @@ import numpy as np
 from goalscene.domain.scenefile import GoalScene, bottom_offset
 from goalscene.domain.shapes import geometry_mesh
 from goalscene.domain.types import Action, Geometry, ObjectRole, Pose, Scene, SceneObject, ShapeKind
+from goalscene.execution.backend import GRIPPER_OPEN
 from goalscene.execution.containers import container_parts
 
 LIFT = 0.10  # [m] lift after a grasp, retreat after a release
@@ -31,13 +32,14 @@ SUPPORT_GAP = 0.04
 class Held:
     """An object in the gripper: its name, shape and `T_gripper_object`; `R_world_picked` (3, 3),
     its orientation where it was picked (the face it rested on), if known; `opening` [m], the
-    fingers' opening it was grasped from (the widest the release opens them)."""
+    fingers' opening while they carry it and when they let go of it (a little wider than its
+    grasp, `execution.refine.RELEASE_CLEARANCE` either side)."""
 
     name: str
     geometry: Geometry
     T_gripper_object: Pose
     R_world_picked: np.ndarray | None = None
-    opening: float = 0.1
+    opening: float = GRIPPER_OPEN
 
 
 def rot_z(a: float) -> np.ndarray:
@@ -76,10 +78,12 @@ def bottom_of(obj: SceneObject) -> float:
 
 
 def level_yaw(R_world_object: np.ndarray) -> float:
-    """The yaw [rad] of the most nearly level of an object's model axes: its heading about the
-    vertical, whichever face it rests on (the x axis's when it lies level)."""
+    """An object's heading [rad] about the vertical, whichever face it rests on: the yaw of its x
+    axis, or of its y axis when x is the one nearest the vertical (the face it rests on is that of
+    the axis nearest the vertical, so a slight tilt never swaps x and y)."""
     R = np.asarray(R_world_object, dtype=float)
-    axis = R[:, int(np.argmin(np.abs(R[2]) + 1e-9 * np.arange(3)))]
+    up = int(np.argmax(np.abs(R[2])))
+    axis = R[:, 1 if up == 0 else 0]
     return math.atan2(axis[1], axis[0])
 
 
@@ -218,7 +222,7 @@ def fcl_objects(scene: Scene) -> list:
     return out
 
 
-def gripper_free(T_world_gripper: Pose, obstacles: list, standoff: float, opening: float = 0.1) -> bool:
+def gripper_free(T_world_gripper: Pose, obstacles: list, standoff: float, opening: float = GRIPPER_OPEN) -> bool:
     """Whether the gripper (palm and pads, `grasping.gripper`) open to `opening` [m] (default fully)
     at `T_world_gripper`, swept back along its approach by `standoff` [m], is clear of `obstacles`
     (`fcl_objects`)."""

@@ -135,8 +135,7 @@ class Refiner:
         self, belief: Scene, held: Held | None = None, touching: Sequence[str] = (), opening: float | None = None
     ) -> MotionPlanner:
         """A motion planner over `belief` (containers as floor and walls) with `held` attached, the
-        fingers at `opening` [m] (default: `held`'s pre-shape, no wider than they are around it, or
-        fully open), and the fingers (and `held`) allowed to touch the objects `touching` (and their
+        fingers at `opening` [m] (default: `held`'s carrying opening, or fully open), and the fingers (and `held`) allowed to touch the objects `touching` (and their
         parts); the palm never. Its OMPL searches draw their seeds from the refiner's `rng`."""
         if opening is None:
             opening = held.opening if held is not None else GRIPPER_OPEN

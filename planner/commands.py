@@ -28,7 +28,7 @@ def register(subparsers) -> None:
     p.add_argument("--engine", default="fast-downward", help=f"one of {', '.join(ENGINE_NAMES)}")
     p.add_argument(
         "--timeout",
-        type=_seconds,
+        type=timeout_seconds,
         default=60.0,
         help=f"wall-clock limit [s] of the whole command: reading, parsing, search, validation (default 60, "
         f"at most {MAX_TIMEOUT:g})",
@@ -50,8 +50,9 @@ def _add_domain(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _seconds(text: str) -> float:
-    """argparse type of --timeout: a bad value is a usage error (exit 2) naming the value."""
+def timeout_seconds(text: str) -> float:
+    """argparse type of a planning timeout (plan's --timeout, run's --plan-timeout): a bad value is a
+    usage error (exit 2) naming the value."""
     try:
         value = float(text)
     except ValueError:

@@ -164,6 +164,15 @@ def test_grasps_that_hold_nothing_make_the_loop_perceive_afresh_and_replan(tmp_p
     assert any("closed on nothing" in line and "perceived afresh" in line for line in lines), lines
 
 
+def test_a_bad_plan_timeout_is_a_usage_error_and_leaves_no_run_folder(tmp_path, capsys):
+    with pytest.raises(SystemExit) as caught:
+        main(["run", "seed", "--plan-timeout", "0", "--out", str(tmp_path / "run")])
+    assert caught.value.code == 2
+    err = capsys.readouterr().err
+    assert "--plan-timeout: must be positive, got 0" in err
+    assert not (tmp_path / "run").exists()
+
+
 @pytest.mark.parametrize("option,valid", [("--estimator", "ground-truth"), ("--engine", "fast-downward-anytime")])
 def test_an_unknown_estimator_or_engine_is_its_error_and_leaves_no_run_folder(option, valid, tmp_path, capsys):
     code = main(["run", "seed", option, "no-such-choice", "--out", str(tmp_path / "run")])

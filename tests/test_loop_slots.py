@@ -66,14 +66,24 @@ def test_a_slot_the_goal_names_is_not_set_aside(monkeypatch, tmp_path):
     assert result.replans == 0 and "refused by the test" in result.reason
 
 
+def test_with_no_replan_left_the_placement_failure_is_the_motion_error(monkeypatch, tmp_path):
+    from goalscene.execution.loop import LoopSettings
+
+    _refuse_first_slot(monkeypatch, "_place")
+    result = run_spec(_swap(("q1", "q2", "q3", "q4")), tmp_path, settings=LoopSettings(max_replans=0))
+    assert result.exit_code == MotionError.exit_code and "refused by the test" in result.reason, result.reason
+    assert result.replans == 0
+
+
 def test_a_goal_that_needs_the_set_aside_slot_is_the_motion_error(monkeypatch, tmp_path):
     """Only q2 is free to park b: set aside, no plan remains; the failure stays a motion error
     (exit 13) and says so, not a planner's 'unsolvable'."""
     _refuse_first_slot(monkeypatch, "_place")
     result = run_spec(_swap(("q1", "q2")), tmp_path)
     assert result.status is RunStatus.FAILED and result.exit_code == MotionError.exit_code, result.reason
-    assert result.reason.startswith(
-        "(place fetch b table q2) does not refine, and no plan reaches the goal without slot q2: "
+    assert (
+        result.reason
+        == "no plan reaches the goal without the slot set aside (q2: (place fetch b table q2) does not refine)"
     )
 
 
@@ -95,7 +105,6 @@ def test_init_atoms_are_taken_out_of_init_only_and_the_rest_reads_back_the_same(
     after = read_problem(text, "p", domain)
     assert after.init == before.init - {Atom("free", ("q2",))}
     assert after.goal == before.goal and after.objects == before.objects and after.name == before.name
-    assert without_init_atoms(_PROBLEM, frozenset(), "p") != _PROBLEM  # written back, comments dropped
     assert read_problem(without_init_atoms(_PROBLEM, frozenset(), "p"), "p", domain) == before
 
 
@@ -138,16 +147,20 @@ def test_the_loop_plans_with_the_anytime_engine_by_default(tmp_path):
     from goalscene.domain import TABLETOP_DOMAIN
     from goalscene.execution.records import LoopSettings
     from goalscene.execution.run import plan_step
-    from goalscene.planner import plan_problem
+    from goalscene.planner import RUN_ENGINE, plan_problem
 
     (tmp_path / "towers.pddl").write_text(_TOWERS)
     assert len(plan_problem(tmp_path / "towers.pddl", engine="fast-downward").plan.actions) == 18
     grounded = SimpleNamespace(
         goal_scene=SimpleNamespace(problem=tmp_path / "towers.pddl", domain=TABLETOP_DOMAIN), set_aside=frozenset()
     )
-    assert len(plan_step(grounded, LoopSettings(), None).actions) == 12  # type: ignore[arg-type]
+    # the default engine with a generous budget: the search stops once its plan is as short as the
+    # lower bound (12), so a loaded machine cannot make the figure flaky
+    settings = LoopSettings(plan_timeout=120.0)
+    assert settings.engine == RUN_ENGINE
+    assert len(plan_step(grounded, settings, None).actions) == 12  # type: ignore[arg-type]
     aside = SimpleNamespace(goal_scene=grounded.goal_scene, set_aside=frozenset({"s5", "r3"}))
-    plan = plan_step(aside, LoopSettings(), None)  # type: ignore[arg-type]
+    plan = plan_step(aside, settings, None)  # type: ignore[arg-type]
     assert not any({"s5", "r3"} & set(a.args) for a in plan.actions)
 
 

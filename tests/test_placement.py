@@ -59,6 +59,19 @@ def test_a_box_on_its_side_has_its_top_where_its_side_is():
     assert min(abs(math.remainder(yaw - 0.3 - k * math.pi / 2, 2 * math.pi)) for k in range(4)) < 1e-9
 
 
+@pytest.mark.parametrize("face", [(0.0, 0.0), (0.0, math.pi / 2), (math.pi / 2, 0.0)], ids=["z up", "x up", "y up"])
+def test_the_heading_does_not_jump_under_a_slight_tilt(face):
+    """A perceived pose is never exactly level: tilted 0.5 degrees about any axis, an object's
+    heading stays its level heading (before, an upright box's x and y axes, both nearly level,
+    swapped on the slightest tilt: its heading jumped by 90 degrees)."""
+    rng = np.random.default_rng(5)
+    level = Pose.from_xyz_rpy([0, 0, 0], [*face, 0.5]).rotation
+    for _ in range(20):
+        axis = rng.normal(size=3)
+        tilt = Pose.from_xyz_rpy([0, 0, 0], list(np.radians(0.5) * axis / np.linalg.norm(axis))).rotation
+        assert abs(math.remainder(level_yaw(tilt @ level) - level_yaw(level), 2 * math.pi)) < math.radians(1.5)
+
+
 @pytest.mark.parametrize("rpy", [(0.0, 0.0, 0.4), (0.0, math.pi / 2, 0.4), (math.pi / 2, 0.0, -1.0)])
 def test_a_stack_rests_on_the_targets_top_whatever_face_each_rests_on(rpy):
     """The held can keeps the face it was picked on (here on its side); its lowest point comes to
