@@ -39,7 +39,7 @@ import numpy as np
 from goalscene.domain.errors import ExecutionError, GoalsceneError, MotionError, PerceptionError, UnsolvableGoalError
 from goalscene.domain.scenefile import Fact, GoalScene
 from goalscene.domain.types import Action, ObjectRole, Plan, Pose, Scene, SceneEstimate, SceneObject
-from goalscene.execution.backend import GRIPPER_OPEN, HOLDING_MIN_OPENING, RobotBackend
+from goalscene.execution.backend import HOLDING_MIN_OPENING, RobotBackend
 from goalscene.execution.fetch import READY
 from goalscene.execution.records import Grounded, LoopSettings, RunResult, RunStatus, StepRecord, progress_line
 from goalscene.execution.refine import PICKS, Held, Refinement, Refiner, Segment
@@ -249,7 +249,7 @@ class Loop:
         elif segment.gripper == "close":
             return self.backend.close_gripper()
         elif segment.gripper == "open":
-            self.backend.open_gripper(GRIPPER_OPEN if segment.opening is None else segment.opening)
+            self.backend.open_gripper(segment.fingers)
         return True
 
     def back_out(self, approach: Segment, belief: Scene) -> None:
@@ -257,12 +257,12 @@ class Loop:
         closed on nothing)."""
         from goalscene.execution.timing import time_parameterize
 
-        self.backend.open_gripper(GRIPPER_OPEN if approach.opening is None else approach.opening)
+        self.backend.open_gripper(approach.fingers)
         assert approach.trajectory is not None
         fetch = self.backend.fetch
         path = approach.trajectory.positions[::-1]
         timed = time_parameterize(path, fetch.joint_names, fetch.velocity, fetch.acceleration)
-        back = Segment("back-out", timed, touching=approach.touching, opening=approach.opening)
+        back = Segment("back-out", timed, touching=approach.touching, opening=approach.fingers)
         self.send(back, belief)
 
     def to_observe_pose(self, world: Scene) -> None:

@@ -77,13 +77,17 @@ def bottom_of(obj: SceneObject) -> float:
     return float(obj.T_world_object.translation[2] - vertical_extent(obj.geometry, obj.T_world_object.rotation)[0])
 
 
+def up_axis(R_world_object: np.ndarray) -> int:
+    """The model axis (0, 1, 2: x, y, z) nearest the world's vertical: the face an object rests on."""
+    return int(np.argmax(np.abs(np.asarray(R_world_object, dtype=float)[2])))
+
+
 def level_yaw(R_world_object: np.ndarray) -> float:
-    """An object's heading [rad] about the vertical, whichever face it rests on: the yaw of its x
-    axis, or of its y axis when x is the one nearest the vertical (the face it rests on is that of
-    the axis nearest the vertical, so a slight tilt never swaps x and y)."""
+    """An object's heading [rad] about the vertical, whichever face it rests on (`up_axis`): the yaw
+    of its x axis, or of its y axis when x is the one nearest the vertical (so a slight tilt never
+    swaps x and y)."""
     R = np.asarray(R_world_object, dtype=float)
-    up = int(np.argmax(np.abs(R[2])))
-    axis = R[:, 1 if up == 0 else 0]
+    axis = R[:, 1 if up_axis(R) == 0 else 0]
     return math.atan2(axis[1], axis[0])
 
 
@@ -107,7 +111,7 @@ def resting_face(geometry: Geometry, R_world_object: np.ndarray) -> str:
     if geometry.kind is ShapeKind.CYLINDER:
         return "end" if abs(up[2]) > math.sqrt(0.5) else "side"
     if geometry.kind is ShapeKind.BOX and len(set(np.round(geometry.size, 6))) > 1:
-        return "xyz"[int(np.argmax(np.abs(up)))]
+        return "xyz"[up_axis(R_world_object)]
     return ""
 
 

@@ -76,8 +76,7 @@ class Segment:
     it holds) may touch during it (the object being grasped, the support of the object lifted);
     `world`, where the action has changed the belief by then (an object released), the belief it
     was planned in; `opening` [m], the fingers' opening it was planned with (an 'open' step opens
-    them to it: a grasp's pre-shape, a release no wider than the grasp's; None: `held`'s
-    pre-shape while it is held, else fully open)."""
+    them to it: a grasp's pre-shape, a release no wider than the grasp's); None: `fingers`."""
 
     name: str
     trajectory: JointTrajectory | None = None
@@ -86,6 +85,13 @@ class Segment:
     touching: tuple[str, ...] = ()
     world: Scene | None = None
     opening: float | None = None
+
+    @property
+    def fingers(self) -> float:
+        """The fingers' opening [m] during it: `opening`, else `held`'s carrying opening, else fully open."""
+        if self.opening is not None:
+            return self.opening
+        return self.held.opening if self.held is not None else GRIPPER_OPEN
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,8 +141,9 @@ class Refiner:
         self, belief: Scene, held: Held | None = None, touching: Sequence[str] = (), opening: float | None = None
     ) -> MotionPlanner:
         """A motion planner over `belief` (containers as floor and walls) with `held` attached, the
-        fingers at `opening` [m] (default: `held`'s carrying opening, or fully open), and the fingers (and `held`) allowed to touch the objects `touching` (and their
-        parts); the palm never. Its OMPL searches draw their seeds from the refiner's `rng`."""
+        fingers at `opening` [m] (default: `held`'s carrying opening, or fully open), and the fingers
+        (and `held`) allowed to touch the objects `touching` (and their parts); the palm never. Its
+        OMPL searches draw their seeds from the refiner's `rng`."""
         if opening is None:
             opening = held.opening if held is not None else GRIPPER_OPEN
         objects = [p for o in belief.objects if held is None or o.name != held.name for p in container_parts(o)]
@@ -159,7 +166,7 @@ class Refiner:
         (MotionError when it fails; a gripper step passes)."""
         if segment.trajectory is not None:
             world = segment.world if segment.world is not None else belief
-            self.planner(world, segment.held, segment.touching, segment.opening).validate(segment.trajectory.positions)
+            self.planner(world, segment.held, segment.touching, segment.fingers).validate(segment.trajectory.positions)
 
     # --- actions -----------------------------------------------------------------------------------
 

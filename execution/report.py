@@ -27,7 +27,6 @@ import numpy as np
 
 from goalscene.domain.scenefile import GoalScene
 from goalscene.domain.types import Plan, Scene
-from goalscene.execution.backend import GRIPPER_OPEN
 from goalscene.perception.frames import Frame
 
 REPORT_SCALE = 0.25  # the report's depth images at this share of the camera's resolution
@@ -133,7 +132,7 @@ class RunFolder:
         for k, seg in enumerate(ref.segments):
             entry = {"name": seg.name, "gripper": seg.gripper}
             if seg.gripper == "open":  # how wide [m]: a grasp's pre-shape or a release
-                entry["opening"] = GRIPPER_OPEN if seg.opening is None else seg.opening
+                entry["opening"] = seg.fingers
             if seg.trajectory is not None:
                 path = a / f"{k:02d}-{seg.name}.json"
                 path.write_text(json.dumps(seg.trajectory.to_ros(), indent=1))

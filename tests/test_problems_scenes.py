@@ -159,6 +159,10 @@ def test_unknown_object_in_goal(tmp_path):
 def test_sexpr_reader_reports_unbalanced_parentheses():
     top = read_sexprs("(a (B c) ; comment )\n d)")
     assert top == [["a", ["b", "c"], "d"]] and [top[0][0].line, top[0][2].line] == [1, 2]
+    import copy
+    import pickle
+
+    assert [copy.deepcopy(top)[0][2].line, pickle.loads(pickle.dumps(top))[0][2].line] == [2, 2]
     with pytest.raises(PDDLSyntaxError, match="line 1: .* never closed"):
         read_sexprs("(a\n (b c)", "x.pddl")
     with pytest.raises(PDDLSyntaxError, match="unexpected"):
