@@ -40,7 +40,18 @@ class Token(str):
         return str(self), self.line
 
 
-SExpr = Token | list  # a token, or a list of s-expressions
+class Group(list):
+    """A parenthesised PDDL list that remembers the 1-based `line` its '(' opened on (so that an
+    empty `()` still has a place in a message); otherwise a plain list (equal to one)."""
+
+    line: int
+
+    def __init__(self, items: list | tuple = (), line: int = 0) -> None:
+        super().__init__(items)
+        self.line = line
+
+
+SExpr = Token | list  # a token, or a list of s-expressions (a `Group` when read from text)
 
 
 def read_text(path: Path) -> str:
@@ -92,13 +103,13 @@ def read_sexprs(text: str, source: str = "<text>") -> list:
     guess of where a ')' is missing) or of a token that is not a PDDL name, keyword (`:name`),
     variable (`?name`) or number.
     """
-    stack: list[list] = [[]]
+    stack: list[list] = [Group()]
     opened: list[int] = []
     misplaced = ""  # where a section first opened inside another one (`section_hint`)
     for lineno, line in enumerate(text.splitlines(), start=1):
         for raw in _TOKEN.findall(line.split(";", 1)[0]):
             if raw == "(":
-                stack.append([])
+                stack.append(Group(line=lineno))
                 opened.append(lineno)
             elif raw == ")":
                 if len(stack) == 1:
@@ -117,14 +128,14 @@ def read_sexprs(text: str, source: str = "<text>") -> list:
 
 
 def line_of(expr: SExpr) -> int:
-    """The line of the first token in `expr` (0 if it holds none)."""
+    """The line of the first token in `expr`, else the line its '(' opened on (0 if neither is known)."""
     if isinstance(expr, Token):
         return expr.line
     for sub in expr:
         line = line_of(sub)
         if line:
             return line
-    return 0
+    return getattr(expr, "line", 0)
 
 
 def show(expr: SExpr) -> str:

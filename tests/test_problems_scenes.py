@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from goalscene.domain.errors import PDDLSyntaxError, SceneFormatError, UnknownObjectError
+from goalscene.domain.pddl_reader import line_of
 from goalscene.domain.scenefile import Fact, load_goal_scene, read_sexprs
 from goalscene.domain.types import ObjectRole
 from goalscene.problems import PROBLEMS_DIR, shipped_scenes
@@ -169,6 +170,26 @@ def test_sexpr_reader_reports_unbalanced_parentheses():
         read_sexprs("(a))", "x.pddl")
     with pytest.raises(PDDLSyntaxError, match=r"x.pddl: PDDL names .*'b\.c' on line 2"):
         read_sexprs("(a\n (b.c))", "x.pddl")
+
+
+def test_an_empty_list_keeps_its_line(tmp_path):
+    """An empty `()` holds no token, so its place is the line its '(' opened on: both the goal-scene
+    loader and the planner front end name it (they said "line 0" or nothing)."""
+    import copy
+    import pickle
+
+    from goalscene.planner.planning import load_task
+
+    top = read_sexprs("(a\n ()\n (b))")
+    assert top == [["a", [], ["b"]]] and [line_of(top[0][1]), line_of(top[0][2])] == [2, 3]
+    assert [line_of(copy.deepcopy(top)[0][1]), line_of(pickle.loads(pickle.dumps(top))[0][1])] == [2, 2]
+    problem, _ = _copy(tmp_path)
+    text = problem.read_text()
+    goal_line = text[: text.index("(:goal")].count("\n") + 1
+    problem.write_text(text.replace("(:goal (and", "(:goal (and\n ()", 1))
+    for read, words in ((load_goal_scene, "expected an atom"), (load_task, "expected a formula")):
+        with pytest.raises(PDDLSyntaxError, match=rf"line {goal_line + 1}: :goal: {words}, got \(\)"):
+            read(problem)
 
 
 _OPEN_INIT = """(define (problem p) (:domain tabletop)
