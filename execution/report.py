@@ -21,6 +21,7 @@ import dataclasses
 import enum
 import json
 import shutil
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -242,21 +243,30 @@ def write_report_png(path: Path, result, views: list[dict], grasps: list[dict]) 
         ax.axis("off")
         ax.text(0.0, 1.0, "\n".join(v["facts"]) or "(no on/in facts)", va="top", fontsize=7, family="monospace")
     ax = axes[-1, 0]
-    for g in grasps:
+    for g in grasps:  # each grasp point, with an arrow 6 cm long along its approach's top-view part
         p, a = g["point"], g["approach"]
         ax.plot(p[1], p[0], "o", color="C3")
-        ax.arrow(p[1] - 0.08 * a[1], p[0] - 0.08 * a[0], 0.06 * a[1], 0.06 * a[0], width=0.003, color="C3")
+        tail = (p[1] - 0.06 * a[1], p[0] - 0.06 * a[0])
+        ax.annotate("", xy=(p[1], p[0]), xytext=tail, arrowprops={"arrowstyle": "->", "color": "C3"})
         ax.annotate(f"{g['step']}: {g['object']}", (p[1], p[0]), fontsize=7)
+    if grasps:  # at least 30 cm across, so that one grasp is not drawn at the scale of its arrow
+        ys, xs = np.array([g["point"][1] for g in grasps]), np.array([g["point"][0] for g in grasps])
+        half = max(0.15, 0.55 * max(np.ptp(ys), np.ptp(xs)))
+        ax.set_xlim((ys.max() + ys.min()) / 2 + half, (ys.max() + ys.min()) / 2 - half)  # y grows to the left
+        ax.set_ylim((xs.max() + xs.min()) / 2 - half, (xs.max() + xs.min()) / 2 + half)
+    else:
+        ax.text(0.5, 0.5, "(no grasp)", ha="center", va="center", fontsize=7, transform=ax.transAxes)
+        ax.invert_xaxis()
     ax.set_title("chosen grasps (top view, y left-right, x up)", fontsize=7)
-    ax.invert_xaxis()
-    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_aspect("equal")
     for c, (label, v) in enumerate((("scene graph before", views[0]), ("scene graph after", views[-1])), start=1):
         ax = axes[-1, c]
         ax.axis("off")
         ax.set_title(label, fontsize=7)
         ax.text(0.0, 1.0, "\n".join(v["facts"]), va="top", fontsize=7, family="monospace")
     status = f"{result.scene}: {result.status.value} ({result.reason}); {len(result.steps)} actions, {result.replans} replans"
-    fig.suptitle(status, fontsize=9)
-    fig.tight_layout()
+    lines = textwrap.wrap(status, 150) or [""]
+    fig.suptitle("\n".join(lines), fontsize=9)
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - (0.2 + 0.12 * len(lines)) / (2.6 * rows)))  # room for the title
     fig.savefig(path, dpi=80)
     plt.close(fig)
