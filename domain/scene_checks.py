@@ -17,6 +17,7 @@ import numpy as np
 
 from goalscene.domain.errors import SceneFormatError, UnknownObjectError, choices_message
 from goalscene.domain.pddl_reader import Fact, ProblemText
+from goalscene.domain.shapes import geometry_bounds
 from goalscene.domain.types import Geometry, ObjectRole, Pose, Scene, SceneObject, ShapeKind
 
 POSE_TOLERANCE = 1e-3  # [m] or [rad]: how closely an initial pose must match its pose symbol
@@ -26,6 +27,9 @@ POSE_TOLERANCE = 1e-3  # [m] or [rad]: how closely an initial pose must match it
 SLOT_TOLERANCE = 0.05
 SLOT_RISE = 0.3
 UPRIGHT = 0.985  # cos 10 deg: a slot or surface whose z axis is this close to the world's is level
+# [m] the largest extent of a movable: the Fetch's gripper opens 0.10 m and its arm reaches about
+# 1 m, so an object larger than this is a size given in the wrong unit (a mesh file in millimetres)
+MAX_MOVABLE = 1.0
 
 
 def bottom_offset(geometry: Geometry) -> float:
@@ -84,7 +88,11 @@ def check_initial_world(
     """The sidecar's initial poses agree with :init: slot poses match, stacks go upwards, slots lie
     on their surfaces and in their containers; in a scene written `by_hand` (not grounded from
     perception, whose estimates may sink into each other: grounding reports those), level slots lie
-    on their tables' top faces, free slots are uncovered and no two movables overlap."""
+    on their tables' top faces, free slots are uncovered and no two movables overlap. Every movable
+    is at most `MAX_MOVABLE` across."""
+    for name, typ in text.objects.items():
+        if typ == "movable" and name in initial.names:
+            check_movable_size(initial.get(name), where)
     for predicate, relation in (("pose-on", "on"), ("pose-in", "in")):
         for q, holder in facts_by(text.init, predicate):
             if q in poses and holder in initial.names:
@@ -124,6 +132,18 @@ def check_initial_world(
             )
     if by_hand:
         _check_hand_written(text, initial, poses, where)
+
+
+def check_movable_size(obj: SceneObject, where: str) -> None:
+    """SceneFormatError unless `obj` is at most MAX_MOVABLE [m] across (its model-frame box)."""
+    extent = np.ptp(geometry_bounds(obj.geometry), axis=0)
+    if extent.max() > MAX_MOVABLE:
+        what = "its mesh file" if obj.geometry.kind is ShapeKind.MESH else "its geometry"
+        size = " x ".join(f"{v:.3g}" for v in extent)
+        raise SceneFormatError(
+            f"{where}: object.{obj.name}: {what} is {size} m across, more than a movable can be "
+            f"({MAX_MOVABLE:g} m); sizes and mesh files are in metres (is it in millimetres?)"
+        )
 
 
 def _check_hand_written(text: ProblemText, initial: Scene, poses: Mapping[str, Pose], where: str) -> None:

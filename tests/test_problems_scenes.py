@@ -172,6 +172,24 @@ def test_sexpr_reader_reports_unbalanced_parentheses():
         read_sexprs("(a\n (b.c))", "x.pddl")
 
 
+def test_a_movable_in_millimetres_is_named(tmp_path):
+    """A mesh file (or a size) in millimetres makes a movable metres across: said so at load, not as
+    an object that does not rest at its slot."""
+    import trimesh
+
+    problem, sidecar = _copy(tmp_path)
+    mesh = trimesh.load(tmp_path / "meshes" / "spray_bottle.stl")
+    mesh.apply_scale(1000.0)
+    mesh.export(tmp_path / "meshes" / "spray_bottle.stl")
+    with pytest.raises(SceneFormatError, match=r"object.spray1: its mesh file is 90 x 70 x 250 m across.*millimetres"):
+        load_goal_scene(problem)
+    mesh.apply_scale(0.0039)  # 0.98 m tall: large, but a size a movable may have (a new file: meshes are cached)
+    mesh.export(tmp_path / "meshes" / "tall_bottle.stl")
+    sidecar.write_text(sidecar.read_text().replace("spray_bottle.stl", "tall_bottle.stl"))
+    with pytest.raises(SceneFormatError, match="not resting"):  # the slots do not fit it; the size passes
+        load_goal_scene(problem)
+
+
 def test_an_empty_list_keeps_its_line(tmp_path):
     """An empty `()` holds no token, so its place is the line its '(' opened on: both the goal-scene
     loader and the planner front end name it (they said "line 0" or nothing)."""
