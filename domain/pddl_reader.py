@@ -234,7 +234,8 @@ def check_goal_objects(problem: ProblemText, source: str) -> None:
     """UnknownObjectError if the goal names an object the problem does not declare."""
     for name in goal_object_names(problem.goal):
         if name not in problem.objects:
-            raise UnknownObjectError(f"{source}: goal: " + choices_message("object", name, list(problem.objects)))
+            at = f"line {name.line}: " if isinstance(name, Token) else ""
+            raise UnknownObjectError(f"{source}: {at}:goal: " + choices_message("object", name, list(problem.objects)))
 
 
 def goal_facts(goal: SExpr, source: str) -> tuple[Fact, ...]:
@@ -242,9 +243,15 @@ def goal_facts(goal: SExpr, source: str) -> tuple[Fact, ...]:
 
     A goal scene's goal is one desired scene, so `not`, `or`, `imply` and quantifiers (which the
     planner front end accepts in a goal without a sidecar) raise PDDLSyntaxError with the line
-    and the words of the planner's "expected an atom".
+    and the words of the planner's "expected an atom"; so does an empty `(and)` (it always holds:
+    most likely a goal left unwritten).
     """
     parts = goal[1:] if isinstance(goal, list) and goal[:1] == ["and"] else [goal]
+    if not parts:
+        at = f"line {line_of(goal)}: " if line_of(goal) else ""
+        raise PDDLSyntaxError(
+            f"{source}: {at}:goal: (and) states no fact: a goal scene's goal is the scene it wants, at least one atom"
+        )
     for e in parts:
         if not isinstance(e, list) or not e or not all(isinstance(t, str) for t in e) or e[0] in _NOT_ATOMS:
             at = f"line {line_of(e)}: " if line_of(e) else ""

@@ -71,13 +71,11 @@ def cmd_demo(args) -> int:
 def cmd_run(args) -> int:
     from pathlib import Path
 
-    from goalscene.domain.scenefile import load_goal_scene
     from goalscene.execution.loop import LoopSettings
-    from goalscene.execution.run import run_scene
+    from goalscene.execution.run import load_run_scene, run_scene
     from goalscene.perception.commands import check_device, data_notes, estimator_from_args
     from goalscene.perception.frames import make_folder
     from goalscene.planner.engines import RUN_ENGINE, RUN_TIMEOUT, get_engine
-    from goalscene.problems import resolve_problem
 
     check_device(args.device)
     get_engine(args.engine)  # an unknown engine too
@@ -86,7 +84,7 @@ def cmd_run(args) -> int:
         args.particles = args.particles or RUN_PARTICLES
         args.iterations = args.iterations or RUN_ITERATIONS
     estimator = estimator_from_args(args)  # an unknown estimator is an error before anything is written
-    load_goal_scene(resolve_problem(args.problem))  # so is a bad goal scene: no run folder is made for it
+    load_run_scene(args.problem)  # so is a bad goal scene: no run folder is made for it
     out = Path(args.out) if args.out else Path("runs") / f"{Path(args.problem).stem}-seed{args.seed}"
     make_folder(out, "cannot create the run folder")
     with data_notes():  # the simulator's warnings too, one line each (not MuJoCo's MUJOCO_LOG.TXT)

@@ -49,6 +49,19 @@ def gps_grasps(T_world_base: Pose | None = None) -> GraspSource:
     return source
 
 
+def load_run_scene(problem: str | Path) -> GoalScene:
+    """The goal scene `problem` (a .pddl path or shipped name), its problem also checked against its
+    domain by the planner front end, as `plan` checks it (the :domain name, predicates, types): a
+    mistake is named in the user's file and line before the robot starts, not later in a step's
+    grounded problem."""
+    from goalscene.planner.planning import load_task
+    from goalscene.problems import resolve_problem
+
+    goal_scene = load_goal_scene(resolve_problem(problem))
+    load_task(goal_scene.problem, goal_scene.domain)
+    return goal_scene
+
+
 def ground_step(belief: Scene, goal_scene: GoalScene, holding: str | None, step_dir: Path | None) -> Grounded:
     """Ground `belief` (`perception.grounding.ground`), write the grounded problem to `step_dir` and
     read it back as the goal scene to plan and refine with (its new pose symbols included); with no
@@ -120,14 +133,13 @@ def run_scene(
     from goalscene.execution.report import RunFolder
     from goalscene.execution.sim.perturb import perturbed_world
     from goalscene.perception.plugin import load_estimator
-    from goalscene.problems import resolve_problem
 
     settings = settings or LoopSettings()
     if seed < 0:  # numpy's default_rng takes no negative seed
         raise UsageError(f"the seed must be a non-negative integer, got {seed}")
     if backend not in BACKENDS:
         raise UnknownChoiceError(choices_message("backend", backend, BACKENDS))
-    goal_scene = before_the_robot(load_goal_scene(resolve_problem(problem)))
+    goal_scene = before_the_robot(load_run_scene(problem))
     rng = np.random.default_rng(seed)
     world = perturbed_world(goal_scene, rng) if perturb else goal_scene.initial
     sim = SimFetch(world, np.random.default_rng([seed, 1]))

@@ -195,6 +195,30 @@ def test_a_run_folder_keeps_the_earlier_run_until_the_new_one_has_its_result(tmp
     assert not missing.exists()
 
 
+@pytest.mark.parametrize(
+    "old,new,code,words",
+    [
+        ("(:domain tabletop)", "(:domain table-top)", 6, "line 5: the problem is for domain 'table-top'"),
+        ("(on a b)", "(onn a b)", 4, "line 34: :goal: (onn a b): unknown predicate 'onn'"),
+        ("(on a b)", "(in a b)", 4, "line 34: :goal: (in a b): 'b' is a movable"),
+        ("(on a b)", "(on a z)", 6, "line 34: :goal: unknown object 'z'"),
+        ("(:goal (and\n    (on a b)", "(:goal (and\n", 4, "line 33: :goal: (and) states no fact"),
+    ],
+)
+def test_run_names_a_bad_goal_scene_in_its_own_file_before_the_robot_starts(tmp_path, capsys, old, new, code, words):
+    """`run` checks the problem against its domain as `plan` does: a wrong :domain, predicate or
+    argument type, an unknown object or an empty goal, at the user's line (not later, in a step's
+    grounded problem, or not at all), and no run folder is made."""
+    problem = _scene_copy(tmp_path)
+    text = problem.read_text()
+    assert old in text
+    problem.write_text(text.replace(old, new))
+    out = tmp_path / "out"
+    err = one_line_error(["run", problem, "--out", out, *GT], code, capsys)
+    assert err.startswith(f"goalscene: error: {problem}: {words}"), err
+    assert not out.exists()
+
+
 @pytest.mark.parametrize("engine", ["fast-downward", "pyperplan"])
 def test_what_an_engine_cannot_read_is_a_pddl_error_not_a_planner_failure(engine, tmp_path, capsys):
     problem = _scene_copy(tmp_path)
