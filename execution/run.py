@@ -13,7 +13,7 @@ import numpy as np
 
 from goalscene.domain.errors import UnknownChoiceError, UsageError, choices_message
 from goalscene.domain.fileio import read_text
-from goalscene.domain.scenefile import GoalScene, load_goal_scene
+from goalscene.domain.scenefile import Fact, GoalScene, load_goal_scene
 from goalscene.domain.types import ObjectRole, Plan, Pose, Scene
 from goalscene.execution.loop import Grounded, Loop, LoopSettings, RunResult
 from goalscene.execution.refine import GraspSource, Refiner
@@ -37,6 +37,17 @@ def before_the_robot(goal_scene: GoalScene) -> GoalScene:
     centre = np.mean(movables, axis=0) if movables else np.zeros(2)
     x, y = np.asarray(IN_FRONT) - centre
     return goal_scene.moved(Pose.from_xyz_rpy([x, y, TABLE_HEIGHT]))
+
+
+def hand_empty_at_the_end(goal_scene: GoalScene) -> GoalScene:
+    """`goal_scene` with `(handempty R)` added to its goal for each robot R, unless the goal says
+    what a hand holds (`has`, `handempty`): a desired scene is objects where they stand, so a run
+    does not end with an object in the gripper that the goal never asked it to hold (a plan that
+    only clears objects may otherwise stop after a pick)."""
+    if any(f.predicate in ("has", "handempty") for f in goal_scene.goal):
+        return goal_scene
+    robots = sorted({f.args[0] for f in goal_scene.init if f.predicate in ("has", "handempty")})
+    return dataclasses.replace(goal_scene, goal=goal_scene.goal + tuple(Fact("handempty", (r,)) for r in robots))
 
 
 def gps_grasps(T_world_base: Pose | None = None) -> GraspSource:
@@ -139,7 +150,7 @@ def run_scene(
         raise UsageError(f"the seed must be a non-negative integer, got {seed}")
     if backend not in BACKENDS:
         raise UnknownChoiceError(choices_message("backend", backend, BACKENDS))
-    goal_scene = before_the_robot(load_run_scene(problem))
+    goal_scene = hand_empty_at_the_end(before_the_robot(load_run_scene(problem)))
     rng = np.random.default_rng(seed)
     world = perturbed_world(goal_scene, rng) if perturb else goal_scene.initial
     sim = SimFetch(world, np.random.default_rng([seed, 1]))

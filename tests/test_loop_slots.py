@@ -4,6 +4,8 @@ PDDL edit behind it (`planner.pddl.without_init_atoms`)."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 from helpers import run_spec
 
@@ -205,3 +207,19 @@ def test_a_pick_that_runs_out_of_grasps_after_empty_closes_perceives_afresh(monk
     assert result.exit_code == ExecutionError.exit_code, result.reason
     assert "held nothing and no other refines; perceived afresh" in result.reason
     assert not any("set aside" in line for line in lines), lines
+
+
+def test_a_run_does_not_end_holding_what_the_goal_never_asked_for(tmp_path):
+    """A goal that only clears a block is met by one unstack, which leaves the other block in the
+    gripper; `run` asks for the hand to be empty too (unless the goal says what it holds), so the
+    block is put down and the scene ends with every object standing."""
+    from goalscene.domain.scenefile import Fact, load_goal_scene
+    from goalscene.execution.run import hand_empty_at_the_end
+
+    result = run_spec(_swap(("q1", "q2"), "(clear a)"), tmp_path)
+    assert result.status is RunStatus.SUCCEEDED, result.reason
+    assert [s.action.split()[0] for s in result.steps] == ["(unstack", "(place"]
+    scene = load_goal_scene(tmp_path / "swap.pddl")
+    assert hand_empty_at_the_end(scene).goal == (*scene.goal, Fact("handempty", ("fetch",)))
+    held = dataclasses.replace(scene, goal=(Fact("has", ("fetch", "a")),))
+    assert hand_empty_at_the_end(held).goal == held.goal  # the goal says what the hand holds: as it is
