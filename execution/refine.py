@@ -216,7 +216,7 @@ class Refiner:
         free = self.planner(belief)
         check = self.placement_check(ranking, belief, next_action)
         params = dataclasses.replace(self.feasibility, max_candidates=len(ranking))  # every candidate, in rank order
-        done, rejected = set(skip), [f"rank {k}: failed before" for k in sorted(skip)]
+        done, rejected = set(skip), [f"#{k + 1}: failed before" for k in sorted(skip)]
         for _ in range(self.max_candidates):
             try:
                 chosen = first_feasible(
@@ -232,14 +232,14 @@ class Refiner:
             except GraspError as exc:
                 why = "; ".join([str(exc), *(r for r in rejected if "failed before" not in r)])[:400]
                 raise MotionError(f"{action}: none of {len(ranking)} grasps of {name} refines ({why})") from exc
-            rejected += [f"rank {r.rank}: {r.reason}" for r in chosen.rejected]
+            rejected += [f"#{r.rank + 1}: {r.reason}" for r in chosen.rejected]
             done |= {r.rank for r in chosen.rejected} | {chosen.rank}
             try:
                 segments, held = self._pick_with(
                     chosen.grasp, chosen.q_pregrasp, chosen.approach_path, obj, belief, q, chosen.opening
                 )
             except GoalsceneError as exc:
-                rejected.append(f"rank {chosen.rank}: {exc}")
+                rejected.append(f"#{chosen.rank + 1}: {exc}")
                 continue
             return Refinement(action, segments, chosen.grasp, chosen.rank, tuple(rejected), held, None, 0.0)
         reasons = "; ".join(r for r in rejected if "failed before" not in r)[:400]

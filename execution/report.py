@@ -10,8 +10,9 @@ DIR/
     facts.txt              the grounded facts
     problem.pddl, problem.scene.toml   the grounded problem (planned from when replanning)
     action.json            the action, its grasp (rank, score, terms, T_object_gripper), rejected candidates;
-                           "rank" (and run.json's steps' "grasp_rank", "rank K" in "rejected") is the 0-based
-                           index into the object's ranking: 0 is the best, printed "grasp #1" as `grasps` does
+                           "rank" (and run.json's steps' "grasp_rank") is the 0-based index into the object's
+                           ranking: 0 is the best, which every text ("grasp #1", "#1: ..." in "rejected" and in
+                           a failure's reasons) numbers from 1, as `goalscene grasps` does
     attempt-A/SS-NAME.json each segment's trajectory, ROS 2 trajectory_msgs/JointTrajectory-shaped
 """
 

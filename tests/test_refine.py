@@ -97,7 +97,7 @@ def test_ranks_that_failed_before_are_not_tried_again(far_slot):
     first = refiner.refine(PICK, far_slot.initial, READY[0])
     again = refiner.refine(PICK, far_slot.initial, READY[0], skip=frozenset({first.grasp_rank}))
     assert again.grasp_rank != first.grasp_rank
-    assert f"rank {first.grasp_rank}: failed before" in again.rejected
+    assert f"#{first.grasp_rank + 1}: failed before" in again.rejected
 
 
 def test_the_placement_check_finds_the_ik_a_thorough_search_finds():
