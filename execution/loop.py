@@ -42,7 +42,7 @@ from goalscene.domain.types import Action, ObjectRole, Plan, Pose, Scene, SceneE
 from goalscene.execution.backend import HOLDING_MIN_OPENING, RobotBackend
 from goalscene.execution.fetch import READY
 from goalscene.execution.records import Grounded, LoopSettings, RunResult, RunStatus, StepRecord, progress_line
-from goalscene.execution.refine import PICKS, Held, Refinement, Refiner, Segment
+from goalscene.execution.refine import PICKS, PLACES, Held, Refinement, Refiner, Segment
 from goalscene.execution.strips import expected_after, goal_holds, normalised
 from goalscene.execution.tracking import BeliefTracker, Perceived
 from goalscene.perception.plugin import PoseEstimator
@@ -398,8 +398,14 @@ class Loop:
                 queue = self._replan(state, g, step, f"{exc}; perceived afresh")
                 continue
             except NotRefined as exc:  # no grasp was tried: the world is as g has it
-                slot = self._slot_at_fault(action, queue[0] if queue else None, g, last)
+                placing = self._placement_at_fault(action, queue[0] if queue else None, g, last)
+                slot = self._spare_slot(queue[0] if action.name in PICKS else action) if placing else None
                 if slot is None or state.replans >= self.settings.max_replans:  # no replan left: the motion error
+                    if placing and action.name in PICKS:  # say that it is the placement, not the pick
+                        raise MotionError(
+                            f"{queue[0]}: no grasp of {action.args[1]} lets the arm release it there, though {action} "
+                            f"alone refines ({exc.error})"
+                        ) from None
                     raise exc.error from None
                 if action.name in SLOT_PLACES:
                     why = f"{action} does not refine"
@@ -443,22 +449,29 @@ class Loop:
                     state, g, step, f"facts differ from the expected: {', '.join(unexpected + missing)}"
                 )
 
-    def _slot_at_fault(self, action: Action, next_action: Action | None, g: Grounded, last: bool) -> str | None:
-        """The slot to set aside after `action` found no refinement in `g`'s belief: a failed
-        placement's slot, or the slot of the placement after a pick that refines alone; None where
-        the fault is not a slot's (a stack, a pick that fails alone) or the slot cannot be spared
-        (the goal names it, or it was set aside before)."""
-        place = next_action if action.name in PICKS else action
-        if place is None or place.name not in SLOT_PLACES:
+    def _placement_at_fault(self, action: Action, next_action: Action | None, g: Grounded, last: bool) -> bool:
+        """Whether `action`, found without a refinement in `g`'s belief, failed for a placement's
+        sake: a placement itself, or a pick before a placement that refines alone (no grasp also
+        releases the object where the next action puts it)."""
+        if action.name not in PICKS:
+            return action.name in PLACES
+        if next_action is None or next_action.name not in PLACES:
+            return False
+        try:
+            self.refiner.refine(action, g.belief, self.backend.joint_state().arm, self.held, None, last=last)
+        except MotionError:
+            return False
+        return True
+
+    def _spare_slot(self, place: Action) -> str | None:
+        """The slot of `place` that the planner may do without (set aside after its placement
+        failed), or None: a stack or a container without a slot, a slot the goal names, one set
+        aside before."""
+        if place.name not in SLOT_PLACES:
             return None
         slot = place.args[3]
-        if slot in self.set_aside or any(slot in f.args for f in g.goal_scene.goal):
+        if slot in self.set_aside or any(slot in f.args for f in self.goal_scene.goal):
             return None
-        if action.name in PICKS:
-            try:
-                self.refiner.refine(action, g.belief, self.backend.joint_state().arm, self.held, None, last=last)
-            except MotionError:
-                return None
         return slot
 
     def _replan(self, state: _RunState, g: Grounded, step: int, why: str = "") -> list[Action]:

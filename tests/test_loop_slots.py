@@ -68,6 +68,20 @@ def test_a_slot_the_goal_names_is_not_set_aside(monkeypatch, tmp_path):
     assert result.replans == 0 and "refused by the test" in result.reason
 
 
+def test_a_pick_that_fails_for_a_goal_slot_blames_the_placement(monkeypatch, tmp_path):
+    """The goal's slot has no placement, so no grasp of the pick before it serves; the pick alone
+    refines, so the error names the placement (it named only the pick, whose grasps are fine)."""
+    bad = _refuse_first_slot(monkeypatch, "_placement")
+    spec = Spec("move", "a to q3", {"a": ("block", "q1")}, {k: ROW[k] for k in ("q1", "q2", "q3")}, ["(pose a q3)"])
+    result = run_spec(spec, tmp_path)
+    assert bad["slot"] == "q3" and result.exit_code == MotionError.exit_code, result.reason
+    assert result.reason.startswith(
+        "(place fetch a table q3): no grasp of a lets the arm release it there, though (pick fetch a table q1) "
+        "alone refines ((pick fetch a table q1): none of"
+    ), result.reason
+    assert not result.steps and result.replans == 0
+
+
 def test_with_no_replan_left_the_placement_failure_is_the_motion_error(monkeypatch, tmp_path):
     from goalscene.execution.loop import LoopSettings
 
