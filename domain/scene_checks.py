@@ -5,7 +5,8 @@ within `POSE_TOLERANCE`); an object on another movable lies above it, its centre
 one's footprint; a slot on a surface or in a container lies within that object's box in the world
 (within `SLOT_TOLERANCE`), and a level slot on a level box or cylinder surface on its top face; no
 movable stands over a slot said to be free, and no two movables overlap; every movable is in
-exactly one place (on, in or has). `check_declared`: every
+exactly one place (on, in or has), at most `MAX_MOVABLE` across, and fits the interior of any open
+container the goal puts it in (`check_goal_fits`). `check_declared`: every
 declared object and symbol has its sidecar entry and every entry a declaration.
 """
 
@@ -144,6 +145,74 @@ def check_movable_size(obj: SceneObject, where: str) -> None:
             f"{where}: object.{obj.name}: {what} is {size} m across, more than a movable can be "
             f"({MAX_MOVABLE:g} m); sizes and mesh files are in metres (is it in millimetres?)"
         )
+
+
+def check_goal_fits(
+    goal: tuple[Fact, ...], text: ProblemText, initial: Scene, poses: Mapping[str, Pose], where: str
+) -> None:
+    """SceneFormatError if the goal puts a movable in an open container (`(in o c)`, or `(pose o q)`
+    with `(pose-in q c)`) whose interior it cannot fit, standing as its slots stand it: its
+    footprint, turned to lie best, wider than the interior (a box's floor; a cylinder's inner disc)."""
+    slots = {q: c for q, c in facts_by(text.init, "pose-in")}
+    wanted: dict[tuple[str, str], list[str]] = {}  # (object, container) -> the slots it may take
+    for f in goal:
+        if f.predicate == "in" and len(f.args) == 2:
+            wanted.setdefault((f.args[0], f.args[1]), []).extend(q for q, c in slots.items() if c == f.args[1])
+        elif f.predicate == "pose" and len(f.args) == 2 and f.args[1] in slots:
+            wanted[(f.args[0], slots[f.args[1]])] = [f.args[1]]
+    for (name, holder), qs in wanted.items():
+        if name not in initial.names or holder not in initial.names:
+            continue
+        obj, container = initial.get(name), initial.get(holder)
+        interior = _interior(container.geometry)
+        footprints = [_footprint(obj.geometry, container.T_world_object.inverse() @ poses[q]) for q in qs if q in poses]
+        if interior is None or not footprints or any(_fits(f, interior) for f in footprints):
+            continue
+        a, b = min(footprints, key=lambda f: f[0] * f[1])
+        inside = (
+            f"{interior[0] * 100:.1f} cm across"
+            if interior[1] == 0
+            else " x ".join(f"{v * 100:.1f}" for v in interior) + " cm"
+        )
+        raise SceneFormatError(
+            f"{where}: the goal puts {name} in {holder}, but {name}'s footprint ({a * 100:.1f} x {b * 100:.1f} cm) "
+            f"does not fit {holder}'s interior ({inside})"
+        )
+
+
+FIT_TOLERANCE = 1e-3  # [m] how much wider than a container's interior a footprint may be and still fit
+
+
+def _interior(geometry: Geometry) -> tuple[float, float] | None:
+    """An open container's interior, sorted (narrow, wide) [m] for an open box, (diameter, 0) for
+    an open cylinder; None for any other shape (its walls are the simulator's, not the scene's)."""
+    if geometry.kind is ShapeKind.OPEN_BOX:
+        x, y, _, wall = geometry.size[:4]
+        lo, hi = sorted((x - 2 * wall, y - 2 * wall))
+        return lo, hi
+    if geometry.kind is ShapeKind.OPEN_CYLINDER:
+        r, _, wall = geometry.size[:3]
+        return 2 * (r - wall), 0.0
+    return None
+
+
+def _footprint(geometry: Geometry, T_container_slot: Pose) -> tuple[float, float]:
+    """The sorted (narrow, wide) horizontal extents [m] of `geometry`'s box standing as slot frame
+    `T_container_slot` stands it, measured along its own two most level axes (its turn about the
+    vertical is the placement's to choose)."""
+    ext = np.ptp(geometry_bounds(geometry), axis=0)
+    if geometry.kind is ShapeKind.SPHERE:
+        return float(ext[0]), float(ext[0])
+    up = int(np.argmax(np.abs(T_container_slot.rotation[2, :])))  # the model axis nearest the vertical
+    lo, hi = sorted(float(ext[i]) for i in range(3) if i != up)
+    return lo, hi
+
+
+def _fits(footprint: tuple[float, float], interior: tuple[float, float]) -> bool:
+    a, b = footprint
+    if interior[1] == 0:  # a disc of that diameter: a round footprint by its width, a box by its diagonal
+        return a <= interior[0] + FIT_TOLERANCE if a == b else float(np.hypot(a, b)) <= interior[0] + FIT_TOLERANCE
+    return a <= interior[0] + FIT_TOLERANCE and b <= interior[1] + FIT_TOLERANCE
 
 
 def _check_hand_written(text: ProblemText, initial: Scene, poses: Mapping[str, Pose], where: str) -> None:

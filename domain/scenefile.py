@@ -30,7 +30,7 @@ from goalscene.domain.pddl_reader import (  # the PDDL reader's names, importabl
     read_sexprs,
     read_text,
 )
-from goalscene.domain.scene_checks import bottom_offset, check_declared, check_initial_world, facts_by
+from goalscene.domain.scene_checks import bottom_offset, check_declared, check_goal_fits, check_initial_world, facts_by
 from goalscene.domain.shapes import is_container
 from goalscene.domain.sidecar_fields import check_keys, geometry_entry, grasp_rows, pose_entry, slot_entries, sub_table
 from goalscene.domain.types import Geometry, ObjectRole, Pose, Scene, SceneObject
@@ -153,6 +153,8 @@ def load_goal_scene(problem: str | Path) -> GoalScene:
     check_declared(text.objects, objects, poses, geometries, where)
     initial, models, grasps = _objects(objects, text, geometries, hand_picked, where)
     check_initial_world(text, initial, poses, where, by_hand="perceived" not in data)
+    goal = goal_facts(text.goal, str(problem))
+    check_goal_fits(goal, text, initial, poses, where)
     perceived = _perceived(sub_table(data, "perceived", where), objects, where)
 
     return GoalScene(
@@ -164,7 +166,7 @@ def load_goal_scene(problem: str | Path) -> GoalScene:
         poses=MappingProxyType(poses),
         geometries=MappingProxyType(geometries),
         init=text.init,
-        goal=goal_facts(text.goal, str(problem)),
+        goal=goal,
         models=MappingProxyType(models),
         slot_sizes=MappingProxyType(slot_sizes),
         frame=frame,

@@ -190,6 +190,39 @@ def test_a_movable_in_millimetres_is_named(tmp_path):
         load_goal_scene(problem)
 
 
+@pytest.mark.parametrize(
+    "bin_geometry,error",
+    [
+        ("open_box = { outer = [0.30, 0.20, 0.12], wall = 0.01 }", None),  # as shipped: 28 x 18 cm inside
+        (
+            "open_box = { outer = [0.30, 0.095, 0.12], wall = 0.01 }",
+            r"mug's footprint \(8.0 x 8.0 cm\).*\(7.5 x 28.0 cm\)",
+        ),
+        ("open_box = { outer = [0.30, 0.10, 0.12], wall = 0.01 }", None),  # 8 cm inside: the 8 cm mug just fits
+        ("open_cylinder = { radius = 0.045, height = 0.12, wall = 0.01 }", r"mug's footprint.*\(7.0 cm across\)"),
+        ("open_cylinder = { radius = 0.05, height = 0.12, wall = 0.01 }", None),
+    ],
+)
+def test_a_goal_container_too_small_for_its_object_is_named(tmp_path, bin_geometry, error):
+    """The goal puts a mug (8 cm across) and a can in the bin: a bin whose interior cannot take the
+    mug's footprint is named at load, not after a run's motions fail."""
+    problem, sidecar = _copy(tmp_path, "container")
+    text = sidecar.read_text()
+    shipped = "open_box = { outer = [0.30, 0.20, 0.12], wall = 0.01 }"
+    assert shipped in text
+    text = text.replace(shipped, bin_geometry)
+    if "cylinder" in bin_geometry:  # both slots near the bin's centre, as a round bin would have them
+        text = text.replace("xyz = [0.88, 0.30, 0.76]", "xyz = [0.94, 0.30, 0.76]").replace(
+            "xyz = [1.02, 0.30, 0.76]", "xyz = [0.96, 0.30, 0.76]"
+        )
+    sidecar.write_text(text)
+    if error is None:
+        assert load_goal_scene(problem).goal
+    else:
+        with pytest.raises(SceneFormatError, match=f"the goal puts mug in bin, but {error}"):
+            load_goal_scene(problem)
+
+
 def test_an_empty_list_keeps_its_line(tmp_path):
     """An empty `()` holds no token, so its place is the line its '(' opened on: both the goal-scene
     loader and the planner front end name it (they said "line 0" or nothing)."""
