@@ -83,7 +83,16 @@ def section_hint(stack: list[list], word: str, lineno: int) -> str:
     token of the list just opened on line `lineno`, is a section keyword (`:goal`) that opens deeper
     than directly inside (define ...) — the section before it was left open. `stack`: the lists
     open now, the root first."""
-    if stack[-1] or word not in _SECTIONS or len(stack) <= 3:
+    if stack[-1]:
+        return ""
+    if word not in _SECTIONS:  # an atom of :init or :goal holds names only: a list inside one is a slip
+        if len(stack) > 4 and stack[2][:1] in ([":init"], [":goal"]) and stack[-2] and stack[-2] is not stack[2]:
+            head = stack[-2][0]
+            if isinstance(head, str) and head not in _NESTING and not head.startswith(":"):
+                atom = "(" + " ".join(map(str, stack[-2]))
+                return f"; a ')' is likely missing before line {lineno}, where ({word} opens inside {atom} of ({stack[2][0]}"
+        return ""
+    if len(stack) <= 3:
         return ""
     inside = next((str(s[0]) for s in stack[2:-1] if s and s[0] in _SECTIONS), "another list")
     return f"; a ')' is likely missing before line {lineno}, where ({word} opens inside ({inside}"
@@ -216,6 +225,8 @@ def read_problem_text(path: Path) -> ProblemText:
 
 
 _CONNECTIVES = {"and", "or", "not", "imply"}
+# the heads whose arguments are lists in :init or :goal (`section_hint`)
+_NESTING = frozenset(_CONNECTIVES | {"forall", "exists", "when", "=", "preference", "increase", "decrease"})
 
 
 def goal_object_names(goal: SExpr) -> list[str]:

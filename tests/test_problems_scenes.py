@@ -267,6 +267,23 @@ def test_an_unclosed_section_is_placed_by_the_next_section_keyword(tmp_path):
             read(tmp_path / "p.pddl")
 
 
+def test_an_atom_left_open_is_placed_by_the_next_list_inside_it():
+    """An atom of :init or :goal holds names only, so a list opening inside one is where a ')' is
+    missing (the hint pointed at the next section instead); lists inside connectives, quantifiers
+    and `=` are PDDL and give no such hint."""
+    slip = _OPEN_INIT.replace("(on a table) (clear a)\n", "(on a table\n (clear a))\n")
+    with pytest.raises(PDDLSyntaxError, match=r"before line 5, where \(clear opens inside \(on a table of \(:init$"):
+        read_sexprs(slip, "p.pddl")
+    goal_slip = _OPEN_INIT.replace("(clear a)\n", "(clear a))\n").replace(
+        "(:goal (on a table)))", "(:goal (on a\n (b)))"
+    )
+    with pytest.raises(PDDLSyntaxError, match=r"before line 6, where \(b opens inside \(on a of \(:goal$"):
+        read_sexprs(goal_slip, "p.pddl")
+    nested = "(define (problem p)\n (:init (= (total-cost) 0)\n (:goal (forall (?x - t) (and (not (on ?x a)))))"
+    with pytest.raises(PDDLSyntaxError, match=r"never closed; a '\)' is likely missing before line 3, where \(:goal"):
+        read_sexprs(nested, "p.pddl")
+
+
 @pytest.mark.parametrize("scene", ["container", "rearrange10"])
 def test_pddl_writer_round_trip(tmp_path, scene):
     """A problem written with UP's PDDLWriter reads back with the same objects, init and goal,
