@@ -24,6 +24,7 @@ import select
 import signal
 import threading
 import time
+import weakref
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -69,12 +70,14 @@ def time_limit(deadline: Deadline) -> Iterator[None]:
         raise Expired()
 
     def expire(signum, frame):
+        if frame is not None and (frame.f_code.co_name == "__del__" or frame.f_code.co_filename == weakref.__file__):
+            return  # a finalizer's exception is swallowed (and printed): the next alarm raises instead
         raise Expired()
 
     previous = signal.signal(signal.SIGALRM, expire)
     start = time.monotonic()
-    # The alarm repeats every RETRY_S after the deadline: an exception raised while Python runs a
-    # weakref callback or a __del__ (the garbage collector's) is swallowed, so one alarm is not enough.
+    # The alarm repeats every RETRY_S after the deadline: one that arrives while Python runs a
+    # weakref callback or a __del__ (the garbage collector's) is let pass, so one alarm is not enough.
     outer, interval = signal.setitimer(signal.ITIMER_REAL, deadline.remaining(), RETRY_S)
     try:
         yield

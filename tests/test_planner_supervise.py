@@ -28,14 +28,19 @@ def test_time_limit_expires_and_restores_an_outer_timer():
         signal.signal(signal.SIGALRM, previous)
 
 
-@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # the lost first Expired, on purpose
-def test_time_limit_raises_again_when_the_first_alarm_lands_in_a_finalizer():
-    """An exception raised inside a __del__ is swallowed (CI once parsed a whole file past its limit)."""
+def test_time_limit_raises_after_an_alarm_that_lands_in_a_finalizer(monkeypatch):
+    """An exception raised inside a __del__ (or a weakref callback) is swallowed and printed (CI once
+    parsed a whole file past its limit, and printed the lost Expired): the alarm lets a finalizer
+    be and raises at the next one, once the caller's code runs again."""
+    import sys
+
+    lost: list = []
+    monkeypatch.setattr(sys, "unraisablehook", lost.append)
 
     class SlowFinalizer:
         def __del__(self):
             end = time.monotonic() + 0.3
-            while time.monotonic() < end:  # the deadline passes in here: that Expired is lost
+            while time.monotonic() < end:  # the deadline passes in here
                 pass
 
     finished = False
@@ -46,7 +51,7 @@ def test_time_limit_raises_again_when_the_first_alarm_lands_in_a_finalizer():
         while time.monotonic() < end:
             pass
         finished = True
-    assert not finished
+    assert not finished and not lost, lost
 
 
 def test_supervised_returns_the_childs_value_and_leaves_no_child():
