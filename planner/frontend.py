@@ -244,7 +244,8 @@ def _check_domain_name(part: list | None, domain: DomainModel, source: str, doma
     if part[1] != domain.name:
         raise UnknownObjectError(
             f"{source}: line {part[1].line}: the problem is for domain '{part[1]}', but it would be planned against "
-            f"domain '{domain.name}' ({domain_source}); give the domain file that defines '{part[1]}'"
+            f"domain '{domain.name}' ({domain_source}); give the domain file that defines '{part[1]}' (a goal "
+            "scene's sidecar field `domain`, or `plan --domain`)"
         )
 
 
