@@ -15,18 +15,20 @@ full estimate (the estimator cannot: they look alike).
 
 from __future__ import annotations
 
+import functools
 import itertools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from goalscene.domain.types import Geometry, ObjectEstimate, Pose, Scene, SceneEstimate
+from goalscene.domain.types import Geometry, ObjectEstimate, Pose, Scene, SceneEstimate, SceneObject, ShapeKind
 from goalscene.execution.containers import container_parts
 from goalscene.perception.frames import Frame
 from goalscene.perception.plugin import PoseEstimator
 
 STATIC_MARGIN = 0.008  # [m] points this close to a static part are the static part's
+STATIC_SPACING = 0.003  # [m] how densely a mesh static part's surface is sampled for that distance
 EXPLAINED = 0.012  # [m] a point this close to a tracked object's surface is explained by it
 MIN_SEEN = 15  # observed points a tracked object must explain to count as seen
 SAMPLES = 1500  # surface samples per object model
@@ -48,9 +50,45 @@ def _box_distance(points: np.ndarray, T: Pose, size) -> np.ndarray:
     return np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
 
 
+def _cylinder_distance(points: np.ndarray, T: Pose, radius: float, height: float) -> np.ndarray:
+    local = T.inverse().apply(points)
+    q = np.stack([np.linalg.norm(local[:, :2], axis=1) - radius, np.abs(local[:, 2]) - height / 2], axis=1)
+    return np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+
+
+def static_distance(points: np.ndarray, part: SceneObject) -> np.ndarray:
+    """The distance [m] of each of `points` (N, 3), world frame, from the static `part`: exact for
+    a box, cylinder or sphere (negative inside), from its surface sampled every few millimetres
+    for a mesh."""
+    kind, size, T = part.geometry.kind, part.geometry.size, part.T_world_object
+    if kind is ShapeKind.BOX:
+        return _box_distance(points, T, size)
+    if kind is ShapeKind.CYLINDER:
+        return _cylinder_distance(points, T, size[0], size[1])
+    if kind is ShapeKind.SPHERE:
+        return np.linalg.norm(T.inverse().apply(points), axis=1) - size[0]
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(T.apply(_surface_grid(part.geometry))).query(points, k=1)
+    return d
+
+
+@functools.lru_cache(maxsize=32)
+def _surface_grid(geometry: Geometry) -> np.ndarray:
+    """About one sample per 3 mm x 3 mm of `geometry`'s surface (model frame; at most 400k)."""
+    import trimesh
+
+    from goalscene.domain.shapes import geometry_mesh
+
+    mesh = geometry_mesh(geometry)
+    n = int(min(400_000, max(1000, mesh.area / STATIC_SPACING**2)))
+    pts, _ = trimesh.sample.sample_surface_even(mesh, n, seed=0)
+    return np.asarray(pts)
+
+
 def foreground_points(frame: Frame, static: Scene) -> np.ndarray:
-    """The frame's points (world frame, (N, 3) [m]) farther than STATIC_MARGIN from every box of
-    the static parts (containers as floor and walls); other static shapes are not subtracted."""
+    """The frame's points (world frame, (N, 3) [m]) farther than STATIC_MARGIN from every known
+    static part (containers as their floor and walls)."""
     from goalscene.perception.observation import depth_to_points
 
     assert frame.T_world_camera is not None
@@ -59,8 +97,7 @@ def foreground_points(frame: Frame, static: Scene) -> np.ndarray:
     keep = np.ones(len(pts), dtype=bool)
     for obj in static.objects:
         for part in container_parts(obj):
-            if part.geometry.kind.value == "box":
-                keep &= _box_distance(pts, part.T_world_object, part.geometry.size) > STATIC_MARGIN
+            keep[keep] = static_distance(pts[keep], part) > STATIC_MARGIN
     return pts[keep]
 
 
