@@ -39,10 +39,10 @@ import numpy as np
 from goalscene.domain.errors import ExecutionError, GoalsceneError, MotionError, PerceptionError, UnsolvableGoalError
 from goalscene.domain.scenefile import Fact, GoalScene
 from goalscene.domain.types import Action, ObjectRole, Plan, Pose, Scene, SceneEstimate, SceneObject
-from goalscene.execution.backend import HOLDING_MIN_OPENING, RobotBackend
+from goalscene.execution.backend import GRIPPER_OPEN, HOLDING_MIN_OPENING, RobotBackend
 from goalscene.execution.fetch import READY
 from goalscene.execution.records import Grounded, LoopSettings, RunResult, RunStatus, StepRecord, progress_line
-from goalscene.execution.refine import PICKS, PLACES, Held, Refinement, Refiner, Segment
+from goalscene.execution.refine import PICKS, PLACES, RELEASE_CLEARANCE, Held, Refinement, Refiner, Segment
 from goalscene.execution.strips import expected_after, goal_holds, normalised
 from goalscene.execution.tracking import BeliefTracker, Perceived
 from goalscene.perception.plugin import PoseEstimator
@@ -265,6 +265,17 @@ class Loop:
         back = Segment("back-out", timed, touching=approach.touching, opening=approach.fingers)
         self.send(back, belief)
 
+    def _as_held(self, held: Held | None) -> Held | None:
+        """`held` as the fingers hold it: they stop where the object stops them, which may be wider
+        than the grasp's pair (a pad meets a shoulder of the object first), so they let go of it
+        a little wider than they are (RELEASE_CLEARANCE either side), never narrower (which
+        would close them on it)."""
+        if held is None:
+            return None
+        closed_at = self.backend.joint_state().gripper
+        opening = min(GRIPPER_OPEN, max(held.opening, closed_at + 2 * RELEASE_CLEARANCE))
+        return dataclasses.replace(held, opening=opening)
+
     def to_observe_pose(self, world: Scene) -> None:
         """Move the arm out of the camera's view (the raised hub `OBSERVE`) before observing, unless
         no motion gets it there (then the arm's pixels stay masked)."""
@@ -315,7 +326,7 @@ class Loop:
                 self.backend.open_gripper(ref.held_after.opening)  # it closed on the object but lifted nothing
                 ok = False
             if ok:
-                self.held = ref.held_after
+                self.held = self._as_held(ref.held_after)
                 self.to_observe_pose(self._expected_world(g.belief, ref))
                 if self.out is not None and ref.grasp is not None:
                     T_wo = g.belief.get(action.args[1]).T_world_object

@@ -237,3 +237,24 @@ def test_a_run_does_not_end_holding_what_the_goal_never_asked_for(tmp_path):
     assert hand_empty_at_the_end(scene).goal == (*scene.goal, Fact("handempty", ("fetch",)))
     held = dataclasses.replace(scene, goal=(Fact("has", ("fetch", "a")),))
     assert hand_empty_at_the_end(held).goal == held.goal  # the goal says what the hand holds: as it is
+
+
+def test_the_release_opens_wider_than_the_fingers_stopped():
+    """The fingers stop where the object stops them, which may be wider than the grasp's pair (a
+    bottle's neck grasped, a pad meeting its shoulder): the release opening is then taken from
+    where they are (+ RELEASE_CLEARANCE either side), since the grasp's own (narrower) would close
+    them on the object and the place would never let it go (the helper's meshes: exit 14)."""
+    from types import SimpleNamespace
+
+    from goalscene.domain.types import Geometry, Pose, ShapeKind
+    from goalscene.execution.backend import GRIPPER_OPEN
+    from goalscene.execution.loop import Loop
+    from goalscene.execution.placement import Held
+    from goalscene.execution.refine import RELEASE_CLEARANCE
+
+    held = Held("bottle", Geometry(ShapeKind.BOX, (0.03, 0.03, 0.2)), Pose.identity(), opening=0.04)
+    loop = Loop.__new__(Loop)
+    for closed_at, opening in ((0.0465, 0.0465 + 2 * RELEASE_CLEARANCE), (0.028, 0.04), (0.099, GRIPPER_OPEN)):
+        loop.backend = SimpleNamespace(joint_state=lambda c=closed_at: SimpleNamespace(gripper=c))  # type: ignore[assignment]
+        assert loop._as_held(held).opening == pytest.approx(opening)
+    assert loop._as_held(None) is None
