@@ -147,6 +147,36 @@ def check_movable_size(obj: SceneObject, where: str) -> None:
         )
 
 
+# [m] the widest hand-picked grasp: the Fetch's fingers open 0.10 m and leave 5 mm either side
+# (`grasping.gripper.GripperSpec().max_width`, which a test keeps equal)
+MAX_GRASP_WIDTH = 0.09
+GRASP_REACH = 0.01  # [m] how far outside its geometry's box a hand-picked grasp's midpoint may lie
+
+
+def check_grasp_rows(rows, geometry: Geometry, where: str) -> None:
+    """SceneFormatError for a hand-picked grasp row (midpoint, axis, width; model frame) that no
+    gripper takes: wider than MAX_GRASP_WIDTH, its midpoint off the geometry's box (GRASP_REACH to
+    spare), or wider than the box along its closing axis."""
+    lo, hi = geometry_bounds(geometry)
+    for k, r in enumerate(rows):
+        mid, axis, width = np.asarray(r[:3]), np.asarray(r[3:6]) / np.linalg.norm(r[3:6]), r[6]
+        if width > MAX_GRASP_WIDTH:
+            raise SceneFormatError(
+                f"{where}[{k}]: width {width:g} m is more than the gripper takes ({MAX_GRASP_WIDTH:g} m: it opens "
+                "0.10 m and leaves 5 mm either side)"
+            )
+        if np.any(mid < lo - GRASP_REACH) or np.any(mid > hi + GRASP_REACH):
+            raise SceneFormatError(
+                f"{where}[{k}]: midpoint {[round(float(v), 4) for v in mid]} lies outside the geometry's box "
+                f"({np.round(lo, 4).tolist()} .. {np.round(hi, 4).tolist()}, model frame)"
+            )
+        across = float(np.abs(axis) @ (hi - lo))  # the box's extent along the closing axis
+        if width > across + GRASP_REACH:
+            raise SceneFormatError(
+                f"{where}[{k}]: width {width:g} m is more than the geometry is across along its axis ({across:.3f} m)"
+            )
+
+
 def check_goal_fits(
     goal: tuple[Fact, ...], text: ProblemText, initial: Scene, poses: Mapping[str, Pose], where: str
 ) -> None:

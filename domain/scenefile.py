@@ -30,7 +30,14 @@ from goalscene.domain.pddl_reader import (  # the PDDL reader's names, importabl
     read_sexprs,
     read_text,
 )
-from goalscene.domain.scene_checks import bottom_offset, check_declared, check_goal_fits, check_initial_world, facts_by
+from goalscene.domain.scene_checks import (
+    bottom_offset,
+    check_declared,
+    check_goal_fits,
+    check_grasp_rows,
+    check_initial_world,
+    facts_by,
+)
 from goalscene.domain.shapes import is_container
 from goalscene.domain.sidecar_fields import check_keys, geometry_entry, grasp_rows, pose_entry, slot_entries, sub_table
 from goalscene.domain.types import Geometry, ObjectRole, Pose, Scene, SceneObject
@@ -184,9 +191,11 @@ def _geometries(table: Mapping, base: Path, where: str) -> tuple[dict[str, Geome
     hand_picked: dict[str, Grasps] = {}
     for name, entry in table.items():
         entry = dict(entry) if isinstance(entry, dict) else {}
-        if "grasps" in entry:
-            hand_picked[name] = grasp_rows(entry.pop("grasps"), f"{where}: geometry.{name}.grasps")
+        rows = grasp_rows(entry.pop("grasps"), f"{where}: geometry.{name}.grasps") if "grasps" in entry else None
         geometries[name] = geometry_entry(entry, base, f"{where}: geometry.{name}")
+        if rows is not None:
+            check_grasp_rows(rows, geometries[name], f"{where}: geometry.{name}.grasps")
+            hand_picked[name] = rows
     return geometries, hand_picked
 
 

@@ -50,12 +50,16 @@ def hand_empty_at_the_end(goal_scene: GoalScene) -> GoalScene:
     return dataclasses.replace(goal_scene, goal=goal_scene.goal + tuple(Fact("handempty", (r,)) for r in robots))
 
 
-def gps_grasps(T_world_base: Pose | None = None) -> GraspSource:
-    """Grasp candidates ranked by the seed's grasp pose score (`grasping.ranking.rank_grasps`)."""
+def gps_grasps(T_world_base: Pose | None = None, hand_picked: GoalScene | None = None) -> GraspSource:
+    """Grasp candidates ranked by the seed's grasp pose score (`grasping.ranking.rank_grasps`);
+    the objects whose geometry lists hand-picked grasps in `hand_picked`'s sidecar (`grasps`) get
+    those instead of generated ones, as `goalscene grasps` gives them."""
     from goalscene.grasping.ranking import GraspRanking, rank_grasps
 
+    rows = {n: np.array(r, dtype=float) for n, r in hand_picked.grasps.items()} if hand_picked is not None else None
+
     def source(name: str, belief: Scene, last: bool) -> GraspRanking:
-        return rank_grasps(belief, name, T_world_base=T_world_base, last=last)
+        return rank_grasps(belief, name, T_world_base=T_world_base, last=last, hand_picked=rows)
 
     return source
 
@@ -163,7 +167,7 @@ def run_scene(
         est = estimator
     refiner = Refiner(
         goal_scene,
-        grasps or gps_grasps(sim.T_world_base),
+        grasps or gps_grasps(sim.T_world_base, goal_scene),
         np.random.default_rng([seed, 2]),
         settings.motion_time_limit,
         sim.T_world_base,
