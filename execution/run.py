@@ -69,12 +69,15 @@ def load_run_scene(problem: str | Path) -> GoalScene:
     domain by the planner front end, as `plan` checks it (the :domain name, predicates, types): a
     mistake is named in the user's file and line before the robot starts, not later in a step's
     grounded problem."""
+    from goalscene.domain.scenefile import sidecar_path
+    from goalscene.planner.commands import sidecar_domain
     from goalscene.planner.planning import load_task
     from goalscene.problems import resolve_problem
 
-    goal_scene = load_goal_scene(resolve_problem(problem))
-    load_task(goal_scene.problem, goal_scene.domain)
-    return goal_scene
+    path = resolve_problem(problem)
+    sidecar = sidecar_path(path)
+    load_task(path, sidecar_domain(sidecar) if sidecar.is_file() else None)  # the PDDL first, as `plan` reads it
+    return load_goal_scene(path)
 
 
 def ground_step(belief: Scene, goal_scene: GoalScene, holding: str | None, step_dir: Path | None) -> Grounded:

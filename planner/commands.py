@@ -99,19 +99,22 @@ def _scene_of(problem: str, domain: str | None):
     if not sidecar.is_file():
         return path, domain, None, f"goalscene: note: no sidecar {sidecar.name} beside {path}: no geometry was checked"
     if domain is None:
-        domain = _sidecar_domain(sidecar)
+        domain = sidecar_domain(sidecar)
     return path, domain, lambda: load_goal_scene(path), ""
 
 
-def _sidecar_domain(sidecar: Path) -> str | None:
-    """The sidecar's `domain` field as a path, if it reads as one (load_goal_scene reports the rest)."""
+def sidecar_domain(sidecar: Path) -> str | None:
+    """The sidecar's `domain` field as a path, if it reads as one and the file is there
+    (load_goal_scene reports the rest, naming the field)."""
     import tomllib
 
     try:
         value = tomllib.loads(sidecar.read_text()).get("domain")
     except (OSError, ValueError, RecursionError):  # TOMLDecodeError is a ValueError; load_goal_scene says why
         return None
-    return str((sidecar.parent / value).resolve()) if isinstance(value, str) else None
+    if not isinstance(value, str) or not (sidecar.parent / value).is_file():
+        return None  # load_goal_scene names the field
+    return str((sidecar.parent / value).resolve())
 
 
 def cmd_plan(args) -> int:

@@ -201,8 +201,9 @@ def test_a_run_folder_keeps_the_earlier_run_until_the_new_one_has_its_result(tmp
         ("(:domain tabletop)", "(:domain table-top)", 6, "line 5: the problem is for domain 'table-top'"),
         ("(on a b)", "(onn a b)", 4, "line 34: :goal: (onn a b): unknown predicate 'onn'"),
         ("(on a b)", "(in a b)", 4, "line 34: :goal: (in a b): 'b' is a movable"),
-        ("(on a b)", "(on a z)", 6, "line 34: :goal: unknown object 'z'"),
+        ("(on a b)", "(on a z)", 6, "line 34: :goal: (on a z): undeclared object 'z'"),
         ("(:goal (and\n    (on a b)", "(:goal (and\n", 4, "line 33: :goal: (and) states no fact"),
+        ("(:objects\n", "(:objects\n    table - movable\n", 4, "line 9: object 'table' is declared twice"),
     ],
 )
 def test_run_names_a_bad_goal_scene_in_its_own_file_before_the_robot_starts(tmp_path, capsys, old, new, code, words):
