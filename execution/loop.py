@@ -413,9 +413,10 @@ class Loop:
                 slot = self._spare_slot(queue[0] if action.name in PICKS else action) if placing else None
                 if slot is None or state.replans >= self.settings.max_replans:  # no replan left: the motion error
                     if placing and action.name in PICKS:  # say that it is the placement, not the pick
+                        detail = str(exc.error).removeprefix(f"{action}: ")
                         raise MotionError(
-                            f"{queue[0]}: no grasp of {action.args[1]} lets the arm release it there, though {action} "
-                            f"alone refines ({exc.error})"
+                            f"{queue[0]}: {action.args[1]} can be picked, but no grasp of it also lets the arm "
+                            f"release it there ({action} with this placement: {detail})"
                         ) from None
                     raise exc.error from None
                 if action.name in SLOT_PLACES:

@@ -76,8 +76,8 @@ def test_a_pick_that_fails_for_a_goal_slot_blames_the_placement(monkeypatch, tmp
     result = run_spec(spec, tmp_path)
     assert bad["slot"] == "q3" and result.exit_code == MotionError.exit_code, result.reason
     assert result.reason.startswith(
-        "(place fetch a table q3): no grasp of a lets the arm release it there, though (pick fetch a table q1) "
-        "alone refines ((pick fetch a table q1): none of"
+        "(place fetch a table q3): a can be picked, but no grasp of it also lets the arm release it there "
+        "((pick fetch a table q1) with this placement: none of"
     ), result.reason
     assert not result.steps and result.replans == 0
 
