@@ -23,6 +23,7 @@ import enum
 import json
 import shutil
 import textwrap
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -268,6 +269,8 @@ def write_report_png(path: Path, result, views: list[dict], grasps: list[dict]) 
     status = f"{result.scene}: {result.status.value} ({result.reason}); {len(result.steps)} actions, {result.replans} replans"
     lines = textwrap.wrap(status, 150) or [""]
     fig.suptitle("\n".join(lines), fontsize=9)
-    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - (0.2 + 0.12 * len(lines)) / (2.6 * rows)))  # room for the title
+    with warnings.catch_warnings():  # a crowded figure (dozens of facts a row) keeps its plain layout, silently
+        warnings.simplefilter("ignore", UserWarning)
+        fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - (0.2 + 0.12 * len(lines)) / (2.6 * rows)))  # room for the title
     fig.savefig(path, dpi=80)
     plt.close(fig)
