@@ -143,8 +143,11 @@ def place_pose(goal_scene: GoalScene, action: Action, belief: Scene, held: Held)
     frame, then stays the same motion of the gripper); a mesh takes the slot's orientation, and on
     a stack keeps its face too. The target's top and headings hold whatever face it rests on."""
     if action.name in ("place", "put-in"):
+        # where the slot puts the object (`GoalScene.T_world_at`: for a tilted slot its model-z
+        # bottom, not its lowest point, is on the slot), on the support height that implies
         slot = goal_scene.poses[action.args[3]]
-        base, R_slot = slot.translation, slot.rotation
+        at = slot @ Pose.from_xyz_rpy([0.0, 0.0, bottom_offset(held.geometry)])
+        base, R_slot = at.translation - [0.0, 0.0, vertical_extent(held.geometry, at.rotation)[0]], slot.rotation
     else:
         target = belief.get(action.args[2])
         T_t = target.T_world_object
@@ -152,9 +155,9 @@ def place_pose(goal_scene: GoalScene, action: Action, belief: Scene, held: Held)
         R_slot = rot_z(level_yaw(T_t.rotation))
     primitive = held.geometry.kind in (ShapeKind.BOX, ShapeKind.CYLINDER, ShapeKind.SPHERE)
     if (not primitive and action.name != "stack") or held.R_world_picked is None:
-        return Pose.from_rt(R_slot, base + [0.0, 0.0, bottom_offset(held.geometry)])
+        return Pose.from_rt(R_slot, base + [0.0, 0.0, vertical_extent(held.geometry, R_slot)[0]])
     R_cur = held.R_world_picked
-    R = rot_z(math.atan2(R_slot[1, 0], R_slot[0, 0]) - level_yaw(R_cur)) @ R_cur
+    R = rot_z(level_yaw(R_slot) - level_yaw(R_cur)) @ R_cur  # the slot's heading, as the object's, whatever face is up
     return Pose.from_rt(R, base + [0.0, 0.0, vertical_extent(held.geometry, R)[0]])
 
 

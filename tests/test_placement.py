@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from goalscene.domain.rotations import random_rotations
+from goalscene.domain.scenefile import GoalScene
 from goalscene.domain.shapes import geometry_mesh
 from goalscene.domain.types import Action, Geometry, ObjectRole, Pose, Scene, SceneObject, ShapeKind
 from goalscene.execution.placement import (
@@ -87,6 +88,29 @@ def test_a_stack_rests_on_the_targets_top_whatever_face_each_rests_on(rpy):
     assert np.allclose(rest.rotation[2], R_picked[2], atol=1e-9)  # turned about the vertical only
     # the can rests on the brick: its support is the brick
     assert support_of("c", Scene((target, placed))) == ("t",)
+
+
+@pytest.mark.parametrize("mesh", [False, True], ids=["box", "mesh"])
+@pytest.mark.parametrize("rpy", [(0.0, 0.0, 0.4), (math.pi / 2, 0.0, math.pi / 2), (0.0, math.pi / 2, -0.3)])
+def test_a_place_puts_its_object_where_the_slot_says(rpy, mesh, tmp_path):
+    """`place_pose` rests the object at `GoalScene.T_world_at` (its model-z bottom on the slot), for
+    tilted slots too; before, a lying bar went with its lowest point on the slot origin, 7 cm from
+    where the goal scene's (pose bar q) has it."""
+    from types import MappingProxyType, SimpleNamespace
+
+    geometry = BRICK
+    if mesh:
+        path = tmp_path / "brick.stl"
+        geometry_mesh(BRICK).apply_translation([0.01, -0.004, 0.02]).export(path)  # an origin off its centre
+        geometry = Geometry(ShapeKind.MESH, (), path)
+    slot = Pose.from_xyz_rpy([0.7, -0.1, 0.78], rpy)
+    obj = SceneObject("bar", ObjectRole.MOVABLE, geometry, slot)
+    scene = SimpleNamespace(poses=MappingProxyType({"q": slot}), initial=Scene((obj,)))
+    scene.T_world_at = lambda name, q: GoalScene.T_world_at(scene, name, q)  # type: ignore[arg-type]
+    want = scene.T_world_at("bar", "q")
+    held = Held("bar", geometry, Pose.identity(), want.rotation)
+    rest = place_pose(scene, Action("place", ("fetch", "bar", "table", "q")), Scene(()), held)  # type: ignore[arg-type]
+    assert rest.isclose(want, atol=1e-9), (rest.translation, want.translation)
 
 
 def test_a_table_the_robot_stands_inside_is_an_error_before_any_action(tmp_path):
