@@ -21,7 +21,7 @@ Writer = Callable[[Path], object]
 
 
 def read_text(path: str | os.PathLike, limit: int = MAX_TEXT_BYTES) -> str:
-    """The UTF-8 text of the regular file `path`, at most `limit` bytes; InputFileError (exit 3)
+    """The UTF-8 text of the regular file `path` (a leading byte-order mark dropped), at most `limit` bytes; InputFileError (exit 3)
     saying why not: missing, a folder or a device (/dev/zero is never read), too large, not UTF-8,
     or what the system says."""
     path = Path(path)
@@ -39,7 +39,7 @@ def read_text(path: str | os.PathLike, limit: int = MAX_TEXT_BYTES) -> str:
     if len(data) > limit:
         raise InputFileError(f"{path}: larger than the {limit // 2**20} MiB limit for a text file")
     try:
-        return data.decode("utf-8")
+        return data.decode("utf-8-sig")  # a byte-order mark (some Windows editors write one) is not text
     except UnicodeDecodeError as exc:
         raise InputFileError(f"{path}: not UTF-8 text (byte {exc.start})") from None
 

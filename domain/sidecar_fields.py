@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from goalscene.domain.errors import SceneFormatError
+from goalscene.domain.errors import InputFileError, SceneFormatError
 from goalscene.domain.types import Geometry, Pose, ShapeKind
 
 
@@ -104,7 +104,7 @@ def geometry_entry(entry: Mapping, base: Path, where: str) -> Geometry:
             raise SceneFormatError(f"{where}.mesh: expected a path string, got {value!r}")
         mesh = (base / value).resolve()
         if not mesh.is_file():
-            raise SceneFormatError(f"{where}.mesh: no such mesh file {mesh}")
+            raise InputFileError(f"{where}.mesh: no such mesh file {mesh}")  # a missing file, exit 3
         return Geometry(ShapeKind.MESH, (), mesh)
     size = bounded(finite_floats(value, _SHAPES[kind], f"{where}.{kind}"), f"{where}.{kind}")
     if min(size) <= 0:

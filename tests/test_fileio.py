@@ -120,3 +120,19 @@ def test_atomic_writes_give_new_files_the_usual_mode_and_keep_an_old_files(tmp_p
         assert stat.S_IMODE((tmp_path / "old.txt").stat().st_mode) == 0o640
     finally:
         os.umask(mask)
+
+
+def test_a_goal_scene_saved_with_a_byte_order_mark_and_crlf_reads_as_without(tmp_path):
+    """Some Windows editors start UTF-8 files with a byte-order mark and end lines with CRLF: the
+    PDDL and the sidecar read the same (the mark was 'not a PDDL name' on line 1, or bad TOML)."""
+    from goalscene.domain.fileio import read_text
+    from goalscene.domain.scenefile import load_goal_scene
+    from goalscene.problems import PROBLEMS_DIR
+
+    for suffix in (".pddl", ".scene.toml"):
+        text = (PROBLEMS_DIR / f"stack2{suffix}").read_text()
+        (tmp_path / f"stack2{suffix}").write_bytes(b"\xef\xbb\xbf" + text.replace("\n", "\r\n").encode())
+    assert read_text(tmp_path / "stack2.pddl").startswith("; A block")
+    plain = load_goal_scene(PROBLEMS_DIR / "stack2.pddl")
+    marked = load_goal_scene(tmp_path / "stack2.pddl")
+    assert marked.goal == plain.goal and marked.init == plain.init and marked.initial.names == plain.initial.names

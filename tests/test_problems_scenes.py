@@ -8,7 +8,7 @@ import shutil
 import numpy as np
 import pytest
 
-from goalscene.domain.errors import PDDLSyntaxError, SceneFormatError, UnknownObjectError
+from goalscene.domain.errors import InputFileError, PDDLSyntaxError, SceneFormatError, UnknownObjectError
 from goalscene.domain.pddl_reader import line_of
 from goalscene.domain.scenefile import Fact, load_goal_scene, read_sexprs
 from goalscene.domain.types import ObjectRole
@@ -63,7 +63,7 @@ def _copy(tmp_path, scene="seed"):
         (
             'mesh = "meshes/watering_pot.stl"',
             'mesh = "meshes/nope.stl"',
-            SceneFormatError,
+            InputFileError,  # a missing file: exit 3, the field named
             "geometry.watering-pot.mesh",
         ),
         (
