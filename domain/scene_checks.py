@@ -98,6 +98,8 @@ def check_initial_world(
         for q, holder in facts_by(text.init, predicate):
             if q in poses and holder in initial.names:
                 check_slot_within(q, poses[q], initial.get(holder), relation, where)
+                if relation == "in":
+                    check_slot_inside(q, poses[q], initial.get(holder), where)
                 if relation == "on" and by_hand:
                     check_slot_on_top(q, poses[q], initial.get(holder), where)
     for obj, q in facts_by(text.init, "pose"):
@@ -296,6 +298,33 @@ def check_slot_within(name: str, slot: Pose, holder: SceneObject, relation: str,
             f"{where}: pose.{name}: :init puts the slot {relation} {holder.name}, but its position "
             f"({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m is outside {holder.name}'s extent "
             f"(x {lo[0]:.3f}..{hi[0]:.3f}, y {lo[1]:.3f}..{hi[1]:.3f}, z {lo[2]:.3f}..{hi[2]:.3f}) m along {axis}"
+        )
+
+
+INSIDE_TOLERANCE = 0.005  # [m] how far beyond a container's interior a slot in it may lie
+
+
+def check_slot_inside(name: str, slot: Pose, container: SceneObject, where: str) -> None:
+    """SceneFormatError unless slot `name`, which :init puts in open `container`, lies over its
+    interior (within INSIDE_TOLERANCE), not over or beyond a wall (the 5 cm a surface's slot may
+    overhang would put a container's slot outside it)."""
+    interior = _interior(container.geometry)
+    if interior is None:
+        return
+    p = container.T_world_object.inverse().apply(slot.translation[None])[0]
+    if container.geometry.kind is ShapeKind.OPEN_CYLINDER:
+        off, limit = float(np.hypot(p[0], p[1])), interior[0] / 2
+        inside = off <= limit + INSIDE_TOLERANCE
+        what = f"{off * 100:.1f} cm from its axis, its interior's radius {limit * 100:.1f} cm"
+    else:
+        x, y = container.geometry.size[:2]
+        wall = container.geometry.size[3]
+        hx, hy = x / 2 - wall, y / 2 - wall
+        inside = abs(p[0]) <= hx + INSIDE_TOLERANCE and abs(p[1]) <= hy + INSIDE_TOLERANCE
+        what = f"at ({p[0] * 100:.1f}, {p[1] * 100:.1f}) cm in its frame, its interior +-{hx * 100:.1f} x +-{hy * 100:.1f} cm"
+    if not inside:
+        raise SceneFormatError(
+            f"{where}: pose.{name}: :init puts the slot in {container.name}, but it lies outside its interior ({what})"
         )
 
 

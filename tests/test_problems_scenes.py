@@ -223,6 +223,20 @@ def test_a_goal_container_too_small_for_its_object_is_named(tmp_path, bin_geomet
             load_goal_scene(problem)
 
 
+def test_a_container_slot_beyond_its_interior_is_named(tmp_path):
+    """A (pose-in q bin) slot over the bin's wall or just beyond it (within the 5 cm a table's slot
+    may overhang) is refused at load: it is not in the bin. Over the interior's edge it is fine."""
+    problem, sidecar = _copy(tmp_path, "container")
+    text = sidecar.read_text()
+    for y, error in ((0.38, None), (0.394, None), (0.41, "outside its interior .*interior \\+-14.0 x \\+-9.0 cm")):
+        sidecar.write_text(text.replace("xyz = [0.88, 0.30, 0.76]", f"xyz = [0.95, {y}, 0.76]"))
+        if error is None:
+            load_goal_scene(problem)
+        else:
+            with pytest.raises(SceneFormatError, match=f"pose.bin-q1: :init puts the slot in bin, but it lies {error}"):
+                load_goal_scene(problem)
+
+
 def test_an_empty_list_keeps_its_line(tmp_path):
     """An empty `()` holds no token, so its place is the line its '(' opened on: both the goal-scene
     loader and the planner front end name it (they said "line 0" or nothing)."""
