@@ -179,6 +179,48 @@ def check_grasp_rows(rows, geometry: Geometry, where: str) -> None:
             )
 
 
+def check_goal_possible(goal: tuple[Fact, ...], text: ProblemText, source: str) -> None:
+    """UnsolvableGoalError, saying why, for a goal no scene can hold, which the planner would only
+    call unreachable: an object in two places, two objects in one slot, a cycle of `on`, an object
+    on one whose shape is not `flat-top`."""
+    from goalscene.domain.errors import UnsolvableGoalError
+
+    def fail(why: str) -> None:
+        raise UnsolvableGoalError(f"{source}: the goal cannot hold: {why}")
+
+    place: dict[str, Fact] = {}
+    slot: dict[str, str] = {}
+    below: dict[str, str] = {}
+    flat = {f.args[0] for f in text.init if f.predicate == "flat-top"}
+    shape = {f.args[0]: f.args[1] for f in text.init if f.predicate == "geom" and len(f.args) == 2}
+    for f in goal:
+        if f.predicate in ("on", "in") and len(f.args) == 2:
+            o, where = f.args
+            if o in place and place[o] != f:
+                fail(f"{place[o]} and {f} put {o} in two places")
+            place[o] = f
+            if f.predicate == "on" and text.objects.get(where) == "movable":
+                below[o] = where
+                if where in shape and shape[where] not in flat:
+                    fail(
+                        f"{f} stands {o} on {where}, whose shape {shape[where]} is not flat-top (nothing stands on it)"
+                    )
+        elif f.predicate == "pose" and len(f.args) == 2:
+            o, q = f.args
+            if q in slot and slot[q] != o:
+                fail(f"(pose {slot[q]} {q}) and (pose {o} {q}) put two objects in slot {q}")
+            slot[q] = o
+    for start in below:
+        chain, o = [start], start
+        while o in below:
+            o = below[o]
+            if o == start:
+                fail("the on facts form a cycle: " + " on ".join([*chain, start]))
+            if o in chain:
+                break
+            chain.append(o)
+
+
 def check_goal_fits(
     goal: tuple[Fact, ...], text: ProblemText, initial: Scene, poses: Mapping[str, Pose], where: str
 ) -> None:

@@ -34,6 +34,7 @@ from goalscene.domain.scene_checks import (
     bottom_offset,
     check_declared,
     check_goal_fits,
+    check_goal_possible,
     check_grasp_rows,
     check_initial_world,
     facts_by,
@@ -161,6 +162,7 @@ def load_goal_scene(problem: str | Path) -> GoalScene:
     initial, models, grasps = _objects(objects, text, geometries, hand_picked, where)
     check_initial_world(text, initial, poses, where, by_hand="perceived" not in data)
     goal = goal_facts(text.goal, str(problem))
+    check_goal_possible(goal, text, str(problem))
     check_goal_fits(goal, text, initial, poses, where)
     perceived = _perceived(sub_table(data, "perceived", where), objects, where)
 

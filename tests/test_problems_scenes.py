@@ -237,6 +237,31 @@ def test_a_container_slot_beyond_its_interior_is_named(tmp_path):
                 load_goal_scene(problem)
 
 
+@pytest.mark.parametrize(
+    "goal,init_less,why",
+    [
+        ("(on a b) (on b a)", "", "the on facts form a cycle: a on b on a"),
+        ("(on a b) (on b c) (on c a)", "", "the on facts form a cycle: a on b on c on a"),
+        ("(on a b) (on a c)", "", "(on a b) and (on a c) put a in two places"),
+        ("(pose a q2) (pose b q2)", "", "(pose a q2) and (pose b q2) put two objects in slot q2"),
+        ("(on a c)", "(flat-top wide)", "(on a c) stands a on c, whose shape wide is not flat-top"),
+    ],
+)
+def test_a_goal_no_scene_can_hold_says_why(tmp_path, goal, init_less, why):
+    """The planner would only say 'unreachable' (exit 7); the load names the reason."""
+    from goalscene.domain.errors import UnsolvableGoalError
+
+    problem = tmp_path / "stack2.pddl"
+    for suffix in (".pddl", ".scene.toml"):
+        shutil.copy(PROBLEMS_DIR / f"stack2{suffix}", tmp_path / f"stack2{suffix}")
+    text = problem.read_text().replace("(on a b)\n  ))", f"{goal}\n  ))")
+    problem.write_text(text.replace(init_less, "") if init_less else text)
+    with pytest.raises(UnsolvableGoalError, match=re.escape(f"{problem}: the goal cannot hold: {why}")):
+        load_goal_scene(problem)
+    problem.write_text(text.replace(f"{goal}\n  ))", "(on a b) (pose c q2)\n  ))"))  # a scene: no false alarm
+    assert len(load_goal_scene(problem).goal) == 2
+
+
 def test_an_empty_list_keeps_its_line(tmp_path):
     """An empty `()` holds no token, so its place is the line its '(' opened on: both the goal-scene
     loader and the planner front end name it (they said "line 0" or nothing)."""
