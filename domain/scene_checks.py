@@ -91,6 +91,7 @@ def check_initial_world(
     perception, whose estimates may sink into each other: grounding reports those), level slots lie
     on their tables' top faces, free slots are uncovered and no two movables overlap. Every movable
     is at most `MAX_MOVABLE` across."""
+    _check_facts_agree(text, text.source or text.name)
     for name, typ in text.objects.items():
         if typ == "movable" and name in initial.names:
             check_movable_size(initial.get(name), where)
@@ -289,8 +290,46 @@ def _fits(footprint: tuple[float, float], interior: tuple[float, float]) -> bool
     return a <= interior[0] + FIT_TOLERANCE and b <= interior[1] + FIT_TOLERANCE
 
 
+def _check_facts_agree(text: ProblemText, source: str) -> None:
+    """:init's facts agree with each other: nothing stands on an object said `clear`; an object
+    `on` a surface (or `in` a container) is not at another one's slot (`pose-on`, `pose-in`)."""
+    on_top = {args[1]: args[0] for args in facts_by(text.init, "on")}
+    for (x,) in facts_by(text.init, "clear"):
+        if x in on_top:
+            raise SceneFormatError(f"{source}: :init says (clear {x}) but also (on {on_top[x]} {x})")
+    slot_of = {args[0]: args[1] for args in facts_by(text.init, "pose")}
+    for predicate, holder_of_slot in (("on", "pose-on"), ("in", "pose-in")):
+        slots = {args[0]: args[1] for args in facts_by(text.init, holder_of_slot)}
+        for o, holder in facts_by(text.init, predicate):
+            q = slot_of.get(o)
+            if q is None or text.objects.get(holder) == "movable":
+                continue
+            placed = _slot_fact(text, q)
+            if placed and slots.get(q) != holder:  # the slot is another holder's (one placed nowhere is left)
+                raise SceneFormatError(
+                    f"{source}: :init says ({predicate} {o} {holder}) and (pose {o} {q}), so ({holder_of_slot} {q} "
+                    f"{holder}), but ({placed})"
+                )
+
+
+def _slot_fact(text: ProblemText, q: str) -> str:
+    return next((str(f)[1:-1] for f in text.init if f.predicate in ("pose-on", "pose-in") and f.args[:1] == (q,)), "")
+
+
 def _check_hand_written(text: ProblemText, initial: Scene, poses: Mapping[str, Pose], where: str) -> None:
     """No movable stands over a slot :init says is free, and no two movables overlap."""
+    spheres = {
+        f.args[1]
+        for f in text.init
+        if f.predicate == "geom"
+        and f.args[0] in initial.names
+        and initial.get(f.args[0]).geometry.kind is ShapeKind.SPHERE
+    }
+    for (g,) in facts_by(text.init, "flat-top"):
+        if g in spheres:
+            raise SceneFormatError(
+                f"{text.source or text.name}: :init says (flat-top {g}), but {g} is a sphere: nothing stands on it"
+            )
     held = {args[1] for args in facts_by(text.init, "has")}  # in the gripper: over nothing, whatever its pose
     movables = [o for o in initial.objects if o.role is ObjectRole.MOVABLE and o.name not in held]
     for (q,) in facts_by(text.init, "free"):

@@ -262,6 +262,35 @@ def test_a_goal_no_scene_can_hold_says_why(tmp_path, goal, init_less, why):
     assert len(load_goal_scene(problem).goal) == 2
 
 
+@pytest.mark.parametrize(
+    "scene,old,new,why",
+    [
+        ("box-on-can", "(on b table) (pose b q4)", "(on b m)", r":init says \(clear m\) but also \(on b m\)"),
+        (
+            "container",
+            "(pose mug q-mug)",
+            "(pose mug bin-q1)",
+            r"\(on mug table\) and \(pose mug bin-q1\), so \(pose-on bin-q1 table\), but \(pose-in bin-q1 bin\)",
+        ),
+    ],
+)
+def test_init_facts_that_contradict_each_other_are_named(tmp_path, scene, old, new, why):
+    """Before the geometry's checks (which blamed a pose or a height): the facts themselves disagree."""
+    problem, _ = _copy(tmp_path, scene)
+    text = problem.read_text()
+    assert old in text
+    problem.write_text(text.replace(old, new, 1))
+    with pytest.raises(SceneFormatError, match=why):
+        load_goal_scene(problem)
+
+
+def test_a_sphere_is_never_flat_top(tmp_path):
+    problem, sidecar = _copy(tmp_path, "stack2")
+    sidecar.write_text(sidecar.read_text().replace("box = [0.0500, 0.0500, 0.0500]", "sphere = [0.025]", 1))
+    with pytest.raises(SceneFormatError, match=r":init says \(flat-top block\), but block is a sphere"):
+        load_goal_scene(problem)
+
+
 def test_an_empty_list_keeps_its_line(tmp_path):
     """An empty `()` holds no token, so its place is the line its '(' opened on: both the goal-scene
     loader and the planner front end name it (they said "line 0" or nothing)."""
@@ -450,7 +479,7 @@ def test_model_names_frame_and_perceived_poses_load():
 def _b_on_m(tmp_path, dy: float):
     """box-on-can with b moved from its slot onto m in :init, its centre `dy` [m] sideways of m's."""
     problem, sidecar = _copy(tmp_path, "box-on-can")
-    problem.write_text(problem.read_text().replace("(on b table) (pose b q4)", "(on b m)"))
+    problem.write_text(problem.read_text().replace("(on b table) (pose b q4)", "(on b m)").replace("(clear m)", ""))
     text = sidecar.read_text()
     old = "[object.b]\ngeometry"
     assert old in text and "xyz = [0.6200, 0.0600, 0.7750]" in text
