@@ -274,7 +274,9 @@ class Loop:
             return None
         closed_at = self.backend.joint_state().gripper
         opening = min(GRIPPER_OPEN, max(held.opening, closed_at + 2 * RELEASE_CLEARANCE))
-        return dataclasses.replace(held, opening=opening)
+        return (
+            held if opening == held.opening else dataclasses.replace(held, opening=opening)
+        )  # the same one if it fits
 
     def to_observe_pose(self, world: Scene) -> None:
         """Move the arm out of the camera's view (the raised hub `OBSERVE`) before observing, unless
