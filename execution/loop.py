@@ -267,16 +267,16 @@ class Loop:
 
     def _as_held(self, held: Held | None) -> Held | None:
         """`held` as the fingers hold it: they stop where the object stops them, which may be wider
-        than the grasp's pair (a pad meets a shoulder of the object first), so they let go of it
-        a little wider than they are (RELEASE_CLEARANCE either side), never narrower (which
-        would close them on it)."""
+        than the grasp's pair (a pad meets a shoulder of the object first). Where the grasp's
+        release would open them less than RELEASE_CLEARANCE beyond that (or not at all: it would
+        close them on the object), they let go of it RELEASE_CLEARANCE either side wider than they
+        are; otherwise `held` as it is."""
         if held is None:
             return None
         closed_at = self.backend.joint_state().gripper
-        opening = min(GRIPPER_OPEN, max(held.opening, closed_at + 2 * RELEASE_CLEARANCE))
-        return (
-            held if opening == held.opening else dataclasses.replace(held, opening=opening)
-        )  # the same one if it fits
+        if closed_at + RELEASE_CLEARANCE <= held.opening:  # the grasp's release opens them enough
+            return held
+        return dataclasses.replace(held, opening=min(GRIPPER_OPEN, closed_at + 2 * RELEASE_CLEARANCE))
 
     def to_observe_pose(self, world: Scene) -> None:
         """Move the arm out of the camera's view (the raised hub `OBSERVE`) before observing, unless

@@ -399,13 +399,30 @@ class Refiner:
                 lower_path = lowering.plan(q_pre, q_place, time_limit=self.time_limit)
         transfer = carry.plan(q, q_pre, time_limit=self.time_limit)
         released = with_pose(belief, held, T_obj)
-        retreat = self._retreat(released, held.name, lower_path.positions[-1], T_wg, held.opening)
+        opening, retreat = self._release(released, held, lower_path.positions[-1], T_wg)
         return (
             Segment("transfer", transfer, held=held),
             Segment("lower", lower_path, held=held, touching=(target,)),
-            Segment("open", gripper="open", touching=(held.name,), opening=held.opening),
-            Segment("retreat", retreat, touching=(held.name,), world=released, opening=held.opening),
+            Segment("open", gripper="open", touching=(held.name,), opening=opening),
+            Segment("retreat", retreat, touching=(held.name,), world=released, opening=opening),
         )
+
+    def _release(self, released: Scene, held: Held, q: np.ndarray, T_wg: Pose) -> tuple[float, JointTrajectory]:
+        """The fingers' opening [m] at a release and the retreat from it: fully open where the open
+        gripper clears everything else there, else `held`'s own opening (a tight bin). The retreat
+        may touch the released object, so fingers left close to it can drag it along (a spray
+        bottle's head, wider than its grasped neck, was lifted and toppled)."""
+        others = fcl_objects(Scene(tuple(o for o in released.objects if o.name != held.name)))
+        openings = [held.opening]
+        if held.opening < GRIPPER_OPEN and gripper_free(T_wg, others, STANDOFF, GRIPPER_OPEN):
+            openings.insert(0, GRIPPER_OPEN)
+        for k, opening in enumerate(openings):
+            try:
+                return opening, self._retreat(released, held.name, q, T_wg, opening)
+            except MotionError:
+                if k == len(openings) - 1:
+                    raise
+        raise AssertionError("unreachable")
 
     def _timed(self, path: np.ndarray) -> JointTrajectory:
         fetch = self.planner(Scene(())).fetch

@@ -254,7 +254,29 @@ def test_the_release_opens_wider_than_the_fingers_stopped():
 
     held = Held("bottle", Geometry(ShapeKind.BOX, (0.03, 0.03, 0.2)), Pose.identity(), opening=0.04)
     loop = Loop.__new__(Loop)
-    for closed_at, opening in ((0.0465, 0.0465 + 2 * RELEASE_CLEARANCE), (0.028, 0.04), (0.099, GRIPPER_OPEN)):
+    for closed_at, opening in (
+        (0.0465, 0.0465 + 2 * RELEASE_CLEARANCE),  # stopped wider than the release: it would close them
+        (0.037, 0.037 + 2 * RELEASE_CLEARANCE),  # the release would open them 3 mm only
+        (0.028, 0.04),  # where the grasp said, or near it: as it was
+        (0.034, 0.04),
+        (0.099, GRIPPER_OPEN),
+    ):
         loop.backend = SimpleNamespace(joint_state=lambda c=closed_at: SimpleNamespace(gripper=c))  # type: ignore[assignment]
         assert loop._as_held(held).opening == pytest.approx(opening)
     assert loop._as_held(None) is None
+
+
+def test_a_release_in_the_open_opens_the_fingers_fully(tmp_path):
+    """Where the open gripper clears everything else, the fingers open fully to let go (the retreat
+    may touch the released object, so fingers left 5 mm from it dragged a spray bottle up by its
+    head and toppled it); in a tight bin they open only as wide as the slot allows (test_preshape)."""
+    import json
+
+    from goalscene.execution.backend import GRIPPER_OPEN
+
+    spec = Spec("move", "a to q3", {"a": ("block", "q1")}, {k: ROW[k] for k in ("q1", "q2", "q3")}, ["(pose a q3)"])
+    result = run_spec(spec, tmp_path)
+    assert result.status is RunStatus.SUCCEEDED, result.reason
+    place = json.loads((tmp_path / "run" / "step-02" / "action.json").read_text())
+    opening = {s["name"]: s.get("opening") for s in place["segments"]}["open"]
+    assert opening == pytest.approx(GRIPPER_OPEN)
