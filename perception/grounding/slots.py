@@ -4,7 +4,8 @@ An object resting on a surface or in a container (not on another object) gets a 
 the declared slot of its support it stands at (its origin within `slot_position_tolerance`
 horizontally of where the slot puts it, its yaw modulo its shape's symmetry and its tilt relative
 to the slot frame within `slot_angle_tolerance`); else the nearest declared slot its footprint
-covers; else a new symbol `q-at-<object>` where it stands. A declared slot is free when no object
+covers, standing as the slot stands it (a toppled object takes none); else a new symbol
+`q-at-<object>` where it stands. A declared slot is free when no object
 takes it and no object at its height covers its footprint (the slot's `size`, default the largest
 movable's footprint) grown by `slot_clearance`; a container's own walls do not count against its
 slots. A slot covered by one movable only is (blocks object slot): the domain's `vacate` frees it
@@ -77,6 +78,13 @@ def _slot_errors(body: Body, T_slot: Pose) -> tuple[float, float]:
     return distance, max(tilt, yaw_err)
 
 
+def _tilt(body: Body, T_slot: Pose) -> float:
+    """The angle [rad] between the body's model z and the slot frame's: how far it is tipped over
+    from standing as the slot stands it."""
+    R = T_slot.rotation.T @ body.T_world_object.rotation
+    return float(math.acos(max(-1.0, min(1.0, R[2, 2]))))
+
+
 def assign_slots(
     bodies: Mapping[str, Body],
     placements: Mapping[str, Placement],
@@ -122,8 +130,13 @@ def assign_slots(
         if p.obj in out.symbol_of:
             continue
         mine = {
-            q: m for q, m in blocked.get(p.obj, {}).items() if m > 0 and slots[q][0] == p.support and q not in taken
-        }
+            q: m
+            for q, m in blocked.get(p.obj, {}).items()
+            if m > 0
+            and slots[q][0] == p.support
+            and q not in taken
+            and _tilt(bodies[p.obj], goal_scene.poses[q]) <= params.slot_angle_tolerance
+        }  # a toppled object covering a slot does not take it: (pose o q) would say it stands there
         if mine:  # it takes the covered slot nearest its origin (picking frees it; `vacate` the others)
             xy = bodies[p.obj].T_world_object.translation[:2]
             near = {q: float(np.hypot(*(goal_scene.poses[q].translation[:2] - xy))) for q in mine}
