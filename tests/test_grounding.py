@@ -120,6 +120,21 @@ def test_rotation_by_the_symmetry_keeps_the_slot_and_a_quarter_turn_of_an_oblong
     assert r.margin > TOL.slot_position_tolerance  # ... by the blocking rule (an overlap margin), not the angle test
 
 
+def test_a_toppled_object_over_a_slot_does_not_take_it(tmp_path):
+    """A brick on its side where a slot stands bricks upright covers the slot but does not stand in
+    it: (pose a q1) would make a goal that wants it there hold (a spray bottle lying 22 cm from its
+    slot did). It gets a pose of its own, and it blocks the slot."""
+    lying = Config(
+        "lying",
+        {"brick": "box = [0.08, 0.04, 0.05]"},
+        {"a": ("movable", "brick", (0.01, 0.0, 0.02), (1.5708, 0, 0))},
+        {"q1": ("table", (0.0, 0.0, 0.0), 0.0, None)},
+    )
+    facts = {str(f) for f in _ground(lying, tmp_path)[0].init}
+    assert "(pose a q1)" not in facts and "(pose a q-at-a)" in facts, facts
+    assert "(free q1)" not in facts
+
+
 def test_impossible_estimates_are_reported(tmp_path):
     stack = CONFIGS["stack"][0]
     floating, _ = _ground(_shifted(stack, "a", dz=0.05), tmp_path / "f")
