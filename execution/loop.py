@@ -59,6 +59,12 @@ TaskPlanner = Callable[[Grounded, LoopSettings, Path | None], Plan]
 SLOT_PLACES = ("place", "put-in")  # the placements into a slot: (action ?r ?o ?support ?slot)
 
 
+def _listed(facts, limit: int = 600) -> str:
+    """The on/in/pose facts of a state, sorted, as one line (cut at `limit` characters)."""
+    text = " ".join(sorted(str(f) for f in facts if f.predicate in ("on", "in", "pose", "has")))
+    return text if len(text) <= limit else text[:limit] + " ..."
+
+
 class NotRefined(Exception):
     """`Refiner.refine` found no refinement of an action (its MotionError is `error`): `Loop.run`
     sets the slot at fault aside and replans, or raises `error`. Control flow inside the loop."""
@@ -498,9 +504,13 @@ class Loop:
             g = dataclasses.replace(g, set_aside=frozenset(self.set_aside))
         try:
             plan = self.plan(g, self.settings, self.out.step_dir(step) if self.out is not None else None)
-        except UnsolvableGoalError:
+        except UnsolvableGoalError as exc:
             if not self.set_aside:
-                raise
+                if not state.plans:
+                    raise
+                raise UnsolvableGoalError(  # the world as perceived after an action: say when and why
+                    f"replanning after action {step} ({why}): {exc}; perceived: {_listed(g.facts)}"
+                ) from None
             aside = "; ".join(f"{q}: {why}" for q, why in self.set_aside.items())
             raise MotionError(
                 f"no plan reaches the goal without the slot{'s' * (len(self.set_aside) > 1)} set aside ({aside})"

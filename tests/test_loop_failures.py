@@ -273,3 +273,38 @@ def test_a_goal_slot_that_needs_the_object_on_another_face_fails_before_any_acti
     # before: six identical futile placements and 'replanning limit (5) reached', exit 14
     result = run_scene(tmp_path / "stand-up.pddl", estimator="ground-truth")
     assert result.exit_code == MotionError.exit_code and not result.steps, result.reason
+
+
+def test_a_replan_that_finds_no_plan_says_after_which_action_and_why(tmp_path, monkeypatch):
+    """When the world surprises the loop and no plan remains, the error says when (after which
+    action), why it replanned and the perceived state, not only the planner's 'cannot be reached'."""
+    from goalscene.domain.errors import UnsolvableGoalError
+    from goalscene.execution import run as run_module
+
+    calls: list[int] = []
+    plan_step = run_module.plan_step
+
+    def second_unsolvable(grounded, settings, step_dir):
+        calls.append(1)
+        if len(calls) > 1:
+            raise UnsolvableGoalError("fast-downward-anytime: the goal cannot be reached from the initial state")
+        return plan_step(grounded, settings, step_dir)
+
+    monkeypatch.setattr(run_module, "plan_step", second_unsolvable)
+    spec = Spec(
+        "moved",
+        "replanning",
+        {"a": ("block", "q1"), "b": ("block", "q2")},
+        {k: ROW[k] for k in ("q1", "q2", "q3", "q4")},
+        ["(pose a q3)"],
+    )
+
+    def disturb(sim, step):
+        if step == 1:
+            x, y = ROW["q3"]
+            sim.move_object("b", Pose.from_xyz_rpy([x, y, TOP + 0.025]))
+
+    result = run(spec, tmp_path, after_action=disturb)
+    assert result.exit_code == UnsolvableGoalError.exit_code, result.reason
+    assert result.reason.startswith("replanning after action 1 (facts differ from the expected: "), result.reason
+    assert "cannot be reached" in result.reason and "perceived: " in result.reason and "(pose b " in result.reason
