@@ -413,16 +413,12 @@ class Refiner:
         may touch the released object, so fingers left close to it can drag it along (a spray
         bottle's head, wider than its grasped neck, was lifted and toppled)."""
         others = fcl_objects(Scene(tuple(o for o in released.objects if o.name != held.name)))
-        openings = [held.opening]
         if held.opening < GRIPPER_OPEN and gripper_free(T_wg, others, STANDOFF, GRIPPER_OPEN):
-            openings.insert(0, GRIPPER_OPEN)
-        for k, opening in enumerate(openings):
             try:
-                return opening, self._retreat(released, held.name, q, T_wg, opening)
-            except MotionError:
-                if k == len(openings) - 1:
-                    raise
-        raise AssertionError("unreachable")
+                return GRIPPER_OPEN, self._retreat(released, held.name, q, T_wg, GRIPPER_OPEN)
+            except MotionError:  # no retreat with the fingers so wide: as the grasp needs
+                pass
+        return held.opening, self._retreat(released, held.name, q, T_wg, held.opening)
 
     def _timed(self, path: np.ndarray) -> JointTrajectory:
         fetch = self.planner(Scene(())).fetch

@@ -6,7 +6,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -50,13 +50,13 @@ def hand_empty_at_the_end(goal_scene: GoalScene) -> GoalScene:
     return dataclasses.replace(goal_scene, goal=goal_scene.goal + tuple(Fact("handempty", (r,)) for r in robots))
 
 
-def gps_grasps(T_world_base: Pose | None = None, hand_picked: GoalScene | None = None) -> GraspSource:
+def gps_grasps(T_world_base: Pose | None = None, hand_picked: Mapping[str, Sequence] | None = None) -> GraspSource:
     """Grasp candidates ranked by the seed's grasp pose score (`grasping.ranking.rank_grasps`);
-    the objects whose geometry lists hand-picked grasps in `hand_picked`'s sidecar (`grasps`) get
-    those instead of generated ones, as `goalscene grasps` gives them."""
+    the objects in `hand_picked` (object -> its geometry's sidecar `grasps` rows, `GoalScene.grasps`)
+    get those instead of generated ones, as `goalscene grasps` gives them."""
     from goalscene.grasping.ranking import GraspRanking, rank_grasps
 
-    rows = {n: np.array(r, dtype=float) for n, r in hand_picked.grasps.items()} if hand_picked is not None else None
+    rows = {n: np.array(r, dtype=float) for n, r in hand_picked.items()} if hand_picked else None
 
     def source(name: str, belief: Scene, last: bool) -> GraspRanking:
         return rank_grasps(belief, name, T_world_base=T_world_base, last=last, hand_picked=rows)
@@ -70,8 +70,7 @@ def load_run_scene(problem: str | Path) -> GoalScene:
     mistake is named in the user's file and line before the robot starts, not later in a step's
     grounded problem."""
     from goalscene.domain.scenefile import sidecar_path
-    from goalscene.planner.commands import sidecar_domain
-    from goalscene.planner.planning import load_task
+    from goalscene.planner.planning import load_task, sidecar_domain
     from goalscene.problems import resolve_problem
 
     path = resolve_problem(problem)
@@ -170,7 +169,7 @@ def run_scene(
         est = estimator
     refiner = Refiner(
         goal_scene,
-        grasps or gps_grasps(sim.T_world_base, goal_scene),
+        grasps or gps_grasps(sim.T_world_base, goal_scene.grasps),
         np.random.default_rng([seed, 2]),
         settings.motion_time_limit,
         sim.T_world_base,

@@ -13,7 +13,6 @@ import argparse
 import json
 import math
 import sys
-from pathlib import Path
 
 # The engines of planner.engines.ENGINES (a test checks they agree; not imported here, so that
 # building the parser loads no planner code).
@@ -92,6 +91,7 @@ def _scene_of(problem: str, domain: str | None):
     that an error stays one line) says that no geometry was checked.
     """
     from goalscene.domain.scenefile import load_goal_scene, sidecar_path
+    from goalscene.planner.planning import sidecar_domain
     from goalscene.problems import resolve_problem
 
     path = resolve_problem(problem)
@@ -101,20 +101,6 @@ def _scene_of(problem: str, domain: str | None):
     if domain is None:
         domain = sidecar_domain(sidecar)
     return path, domain, lambda: load_goal_scene(path), ""
-
-
-def sidecar_domain(sidecar: Path) -> str | None:
-    """The sidecar's `domain` field as a path, if it reads as one and the file is there
-    (load_goal_scene reports the rest, naming the field)."""
-    import tomllib
-
-    try:
-        value = tomllib.loads(sidecar.read_text()).get("domain")
-    except (OSError, ValueError, RecursionError):  # TOMLDecodeError is a ValueError; load_goal_scene says why
-        return None
-    if not isinstance(value, str) or not (sidecar.parent / value).is_file():
-        return None  # load_goal_scene names the field
-    return str((sidecar.parent / value).resolve())
 
 
 def cmd_plan(args) -> int:

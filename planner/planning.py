@@ -44,6 +44,20 @@ class PDDLSource:
 PDDLInput = str | Path | PDDLSource
 
 
+def sidecar_domain(sidecar: Path) -> str | None:
+    """The sidecar's `domain` field as a path, if it reads as one and the file is there
+    (load_goal_scene reports the rest, naming the field)."""
+    import tomllib
+
+    try:
+        value = tomllib.loads(sidecar.read_text()).get("domain")
+    except (OSError, ValueError, RecursionError):  # TOMLDecodeError is a ValueError; load_goal_scene says why
+        return None
+    if not isinstance(value, str) or not (sidecar.parent / value).is_file():
+        return None  # load_goal_scene names the field
+    return str((sidecar.parent / value).resolve())
+
+
 def read_source(source: PDDLInput, what: str = "problem") -> PDDLSource:
     """`source` as text: a PDDLSource as is, a str holding `(define` as text, else a file path
     (a problem may also be a shipped scene name). InputFileError if missing, unreadable or over

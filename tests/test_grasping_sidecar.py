@@ -64,6 +64,6 @@ def test_run_grasps_with_the_sidecars_hand_picked_points(tmp_path):
     from goalscene.execution.run import gps_grasps
 
     gs = load_goal_scene(seed_copy(tmp_path, ROWS))
-    ranking = gps_grasps(None, gs)("spray1", gs.initial, False)
+    ranking = gps_grasps(None, gs.grasps)("spray1", gs.initial, False)
     assert ranking.grasps.hand_picked and set(np.round(ranking.widths, 3)) == {0.03, 0.09}
-    assert not gps_grasps(None, gs)("pot", gs.initial, False).grasps.hand_picked  # its geometry lists none
+    assert not gps_grasps(None, gs.grasps)("pot", gs.initial, False).grasps.hand_picked  # its geometry lists none

@@ -17,24 +17,26 @@ from goalscene.execution.run import run_scene
 from goalscene.perception.plugin import GroundTruthEstimator
 from goalscene.problems.loop_scenes import ROW, TOP, Spec
 
+# a to q3; after the first action (a picked) a hand puts b into q3
+_MOVED = Spec(
+    "moved",
+    "replanning",
+    {"a": ("block", "q1"), "b": ("block", "q2")},
+    {k: ROW[k] for k in ("q1", "q2", "q3", "q4")},
+    ["(pose a q3)"],
+)
+
+
+def _b_into_q3(sim, step):
+    if step == 1:
+        x, y = ROW["q3"]
+        sim.move_object("b", Pose.from_xyz_rpy([x, y, TOP + 0.025]))
+
 
 def test_an_object_moved_between_two_actions_makes_the_loop_replan(tmp_path):
     """After a is picked, a hand puts b into a's goal slot q3: the facts differ ((free q3) is gone),
     the loop replans (b out of the way first) and still reaches the goal."""
-    spec = Spec(
-        "moved",
-        "replanning",
-        {"a": ("block", "q1"), "b": ("block", "q2")},
-        {k: ROW[k] for k in ("q1", "q2", "q3", "q4")},
-        ["(pose a q3)"],
-    )
-
-    def disturb(sim, step):
-        if step == 1:
-            x, y = ROW["q3"]
-            sim.move_object("b", Pose.from_xyz_rpy([x, y, TOP + 0.025]))
-
-    result = run(spec, tmp_path, after_action=disturb)
+    result = run(_MOVED, tmp_path, after_action=_b_into_q3)
     assert result.status is RunStatus.SUCCEEDED, result.reason
     assert result.replans >= 1
     first = result.steps[0]
@@ -291,20 +293,7 @@ def test_a_replan_that_finds_no_plan_says_after_which_action_and_why(tmp_path, m
         return plan_step(grounded, settings, step_dir)
 
     monkeypatch.setattr(run_module, "plan_step", second_unsolvable)
-    spec = Spec(
-        "moved",
-        "replanning",
-        {"a": ("block", "q1"), "b": ("block", "q2")},
-        {k: ROW[k] for k in ("q1", "q2", "q3", "q4")},
-        ["(pose a q3)"],
-    )
-
-    def disturb(sim, step):
-        if step == 1:
-            x, y = ROW["q3"]
-            sim.move_object("b", Pose.from_xyz_rpy([x, y, TOP + 0.025]))
-
-    result = run(spec, tmp_path, after_action=disturb)
+    result = run(_MOVED, tmp_path, after_action=_b_into_q3)
     assert result.exit_code == UnsolvableGoalError.exit_code, result.reason
     assert result.reason.startswith("replanning after action 1 (facts differ from the expected: "), result.reason
     assert "cannot be reached" in result.reason and "perceived: " in result.reason and "(pose b " in result.reason
